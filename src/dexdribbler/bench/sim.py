@@ -1,0 +1,154 @@
+"""``dexdribbler bench sim``: the world's step against plain batched MuJoCo.
+
+Two loops over the same compiled, randomised models, batch and substeps, measured in the
+same run, in alternating blocks so that both see the same machine state:
+
+- ``raw``: the backend's plain batched stepping (``mujoco.rollout`` of every env for
+  ``substeps`` physics steps, state carried to the next call) and nothing else.
+Env-side torch math runs on one intra-op thread (``utils.threads``), as during rollouts.
+
+- ``full``: :meth:`World.step` with policy-like joint targets (physics substeps, ball drag,
+  DR interval events, calibration offsets, instability checks, terrain wrapping) followed
+  by reading out the state a task needs (base pose and velocities in world and body
+  frame, joints, ball, feet, contact forces, torques).
+
+``ratio`` = full / raw env steps per second: the median over back-to-back block pairs.
+``env_steps_per_s`` and ``raw_env_steps_per_s`` are the medians over blocks.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from dexdribbler.sim.cpu_backend import default_threads
+from dexdribbler.sim.terrains import TerrainCfg
+from dexdribbler.sim.world import World, WorldCfg
+from dexdribbler.utils.threads import torch_threads
+
+
+@dataclass
+class BenchSimCfg:
+    """Options of ``dexdribbler bench sim``.
+
+    Attributes:
+        num_envs: batch size.
+        threads: physics threads (default: all cores).
+        seconds: total measuring time, split between the two loops.
+        terrain: terrain name.
+        backend: physics backend.
+        seed: seed of the world and the targets.
+        blocks: alternating measuring blocks per loop (figures are medians over blocks).
+        json: print one JSON object instead of a table.
+    """
+
+    num_envs: int = 1024
+    threads: int | None = None
+    seconds: float = 10.0
+    terrain: str = "flat"
+    backend: str = "cpu"
+    seed: int = 0
+    blocks: int = 10
+    json: bool = False
+
+
+def read_state(world: World) -> list[torch.Tensor]:
+    """What a task reads from the world every step."""
+    return [
+        world.base_pos_w,
+        world.base_quat_w,
+        world.base_lin_vel_b,
+        world.base_ang_vel_b,
+        world.projected_gravity_b,
+        world.joint_pos,
+        world.joint_vel,
+        world.ball_pos_w,
+        world.ball_vel_w,
+        world.foot_pos_w,
+        world.foot_contact_force_w,
+        world.body_contact_force,
+        world.joint_torque,
+    ]
+
+
+def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
+    """Measure and return the figures (see module docstring)."""
+    if cfg.num_envs < 1:
+        raise ValueError(f"--num-envs must be >= 1, got {cfg.num_envs}")
+    if cfg.seconds <= 0:
+        raise ValueError(f"--seconds must be > 0, got {cfg.seconds}")
+    if cfg.blocks < 1:
+        raise ValueError(f"--blocks must be >= 1, got {cfg.blocks}")
+    threads = default_threads() if cfg.threads is None else cfg.threads
+    world = World(
+        WorldCfg(terrain=TerrainCfg(name=cfg.terrain)),
+        cfg.num_envs,
+        seed=cfg.seed,
+        backend=cfg.backend,
+        threads=threads,
+    )
+    substeps = world.cfg.physics.substeps
+    gen = torch.Generator().manual_seed(cfg.seed)
+    default = torch.as_tensor(world.robot.default_joint_pos_rad, dtype=torch.float64)
+    targets = [default + 0.25 * torch.randn(cfg.num_envs, world.robot.num_joints, generator=gen) for _ in range(8)]
+    block_s = cfg.seconds / (2 * cfg.blocks)
+    rates: dict[str, list[float]] = {"raw": [], "full": []}
+
+    def full_step(i: int) -> None:
+        world.step(targets[i % len(targets)])
+        read_state(world)
+
+    def raw_step(i: int) -> None:
+        world.backend.raw_step(substeps)
+
+    with torch_threads(1):  # as during rollouts: the cores belong to the physics threads
+        for i in range(3):  # warm-up: buffers, first contacts
+            full_step(i)
+            raw_step(i)
+        for _ in range(cfg.blocks):
+            for name, fn in (("raw", raw_step), ("full", full_step)):
+                start = time.perf_counter()
+                n = 0
+                while time.perf_counter() - start < block_s:
+                    fn(n)
+                    n += 1
+                rates[name].append(n * cfg.num_envs / (time.perf_counter() - start))
+    world.close()
+    # each block pair ran back to back: the median of their ratios is robust to the
+    # machine's own drift, which moves both loops of a pair alike
+    ratio = float(np.median(np.array(rates["full"]) / np.array(rates["raw"])))
+    raw, full = float(np.median(rates["raw"])), float(np.median(rates["full"]))
+    return {
+        "env_steps_per_s": full,
+        "raw_env_steps_per_s": raw,
+        "ratio": ratio,
+        "physics_steps_per_s": full * substeps,
+        "num_envs": cfg.num_envs,
+        "threads": threads,
+        "substeps": substeps,
+        "timestep_s": world.cfg.physics.timestep_s,
+        "terrain": cfg.terrain,
+        "backend": cfg.backend,
+        "seconds": cfg.seconds,
+        "unstable_resets": world.unstable_resets,
+        "env_torch_threads": 1,
+        "numpy": np.__version__,
+        "settings": asdict(cfg),
+    }
+
+
+def main(cfg: BenchSimCfg) -> dict[str, object]:
+    result = run_bench_sim(cfg)
+    if cfg.json:
+        print(json.dumps(result))
+    else:
+        print(f"{'num_envs':>10} {'threads':>8} {'env steps/s':>12} {'raw steps/s':>12} {'ratio':>6}")
+        print(
+            f"{result['num_envs']:>10} {result['threads']:>8} {result['env_steps_per_s']:>12.0f} "
+            f"{result['raw_env_steps_per_s']:>12.0f} {result['ratio']:>6.3f}"
+        )
+    return result

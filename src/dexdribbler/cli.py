@@ -1,0 +1,65 @@
+"""The ``dexdribbler`` command line.
+
+Every leaf command is a typed config dataclass; its options are generated from the
+dataclass by tyro (``dexdribbler bench sim --help`` lists them with their docstrings).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import tyro
+
+
+@dataclass(frozen=True)
+class Command:
+    """A leaf command: its config type, what it does, and a one-line summary."""
+
+    config: type
+    run: Callable[[Any], object]
+    summary: str
+
+
+def _commands() -> dict[tuple[str, ...], Command]:
+    from dexdribbler.bench.sim import BenchSimCfg
+    from dexdribbler.bench.sim import main as bench_sim
+    from dexdribbler.describe import DescribeCfg
+    from dexdribbler.describe import main as describe
+
+    return {
+        ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
+        ("describe",): Command(DescribeCfg, describe, "robot, scene, terrains and DR ranges"),
+    }
+
+
+def _usage(commands: dict[tuple[str, ...], Command]) -> str:
+    lines = ["usage: dexdribbler COMMAND [OPTIONS]", "", "commands:"]
+    width = max(len(" ".join(k)) for k in commands)
+    lines += [f"  {' '.join(k):<{width}}  {c.summary}" for k, c in commands.items()]
+    lines += ["", "'dexdribbler COMMAND --help' lists a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = _commands()
+    for length in (2, 1):
+        key = tuple(argv[:length])
+        if key in commands:
+            command = commands[key]
+            cfg = tyro.cli(command.config, args=argv[length:], prog=f"dexdribbler {' '.join(key)}")
+            command.run(cfg)
+            return 0
+    if argv and argv[0] not in ("-h", "--help"):
+        print(f"dexdribbler: unknown command {' '.join(argv[:2])!r}\n", file=sys.stderr)
+        print(_usage(commands), file=sys.stderr)
+        return 2
+    print(_usage(commands))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""The backend interface: the only thing that touches a physics engine.
+
+Task code, the world and the evaluation talk to a :class:`Backend`; the CPU backend
+(MuJoCo's C engine, batched over threads) and the GPU backend (MuJoCo Warp) implement it
+from the same compiled ``MjModel``. Arrays are torch tensors on ``backend.device``; state
+tensors are views of the backend's own buffers (no copies), valid until the next call that
+changes them.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+import torch
+
+FieldIndex = int | slice | tuple[int | slice | Sequence[int] | np.ndarray, ...] | np.ndarray
+
+
+class Backend(ABC):
+    """Batched physics over ``num_envs`` copies of one model.
+
+    Attributes:
+        model: the compiled base model (read-only template of every env's model).
+        num_envs: batch size.
+        device: torch device of every tensor this backend returns.
+    """
+
+    model: mujoco.MjModel
+    num_envs: int
+    device: torch.device
+
+    @property
+    @abstractmethod
+    def qpos(self) -> torch.Tensor:
+        """(num_envs, nq) generalised positions after the last step."""
+
+    @property
+    @abstractmethod
+    def qvel(self) -> torch.Tensor:
+        """(num_envs, nv) generalised velocities after the last step."""
+
+    @property
+    @abstractmethod
+    def sensordata(self) -> torch.Tensor:
+        """(num_envs, substeps, nsensordata): sensors at every substep of the last step."""
+
+    @property
+    @abstractmethod
+    def sim_time(self) -> torch.Tensor:
+        """(num_envs,) simulated time since each env's last reset (s)."""
+
+    @abstractmethod
+    def set_state(
+        self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, time: torch.Tensor | None = None
+    ) -> None:
+        """Set positions and velocities of a subset of envs; ``time`` None resets it to 0.
+
+        Everything else in the physics state (actuator activations, mocap) returns to the
+        model's defaults.
+        """
+
+    @abstractmethod
+    def set_model_field(self, name: str, env_ids: torch.Tensor, index: FieldIndex, values: np.ndarray) -> None:
+        """Set ``model.<name>[index]`` of each env in ``env_ids`` to ``values[i]``.
+
+        ``values`` has shape (len(env_ids), *model.<name>[index].shape).
+        """
+
+    @abstractmethod
+    def get_model_field(self, name: str, env_id: int) -> np.ndarray:
+        """A copy of ``model.<name>`` of one env."""
+
+    @abstractmethod
+    def step(self, ctrl: torch.Tensor, substeps: int) -> None:
+        """Advance every env by ``substeps`` physics steps holding ``ctrl`` (num_envs, nu)."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release threads or device memory."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_backend(name: str, model: mujoco.MjModel, num_envs: int, threads: int | None = None) -> Backend:
+    """Create a backend by name (``cpu``; ``warp`` where the GPU backend is installed)."""
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if name == "cpu":
+        from dexdribbler.sim.cpu_backend import CpuBackend
+
+        return CpuBackend(model, num_envs, threads=threads)
+    raise ValueError(f"unknown backend {name!r}; available: ['cpu']")

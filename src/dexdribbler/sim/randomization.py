@@ -1,0 +1,271 @@
+"""Domain randomisation: the paper's DR table, per env, in one typed config.
+
+Paper, Sec. "Training Phase in Simulator", DR table; intervals where the paper is silent
+follow the released code (see ``docs/simulation.md``). Sampled values live in
+:class:`DRParams` (numpy arrays, one row per env) so that the task's privileged state and
+the estimator can read them; :func:`apply_params` writes them into the backend's per-env
+models.
+
+Restitution. A MuJoCo contact is a spring-damper; with the direct form
+``solref = (-k, -b)`` its stiffness and damping are set independently. A linear
+spring-damper released at contact separates with restitution e = exp(-zeta pi / sqrt(1 -
+zeta^2)), zeta = b / (2 sqrt(k)), so zeta(e) = -ln e / sqrt(pi^2 + ln^2 e); e = 0 gives
+zeta = 1 (critically damped, no bounce). The stiffness stays that of MuJoCo's default
+contact (k = 1 / tc^2, tc = ``restitution_timeconst_s``) and only the damping b = 2 zeta / tc
+carries the restitution. (Changing zeta in MuJoCo's default ``(tc, zeta)`` form would
+instead scale the stiffness by 1 / zeta^2 and make bouncy contacts explode.) A passive
+contact cannot return more energy than it took: sampled values above ``max_restitution``
+(the paper's range goes to 2.0) are clipped there for the physics; the privileged state
+reports the sampled value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+
+from dexdribbler.sim.backend import Backend
+from dexdribbler.sim.ball import BallCfg, drag_damping, inertia_ratio
+from dexdribbler.sim.robots import RobotSpec
+from dexdribbler.sim.scene import SceneIndex
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class DomainRandCfg:
+    """Ranges (uniform, inclusive) and resampling intervals.
+
+    Attributes:
+        enabled: False samples every parameter at its nominal value.
+        payload_kg: mass added to the trunk (paper: [-1, 2] kg).
+        motor_stiffness_scale: factor on kp per joint (paper: 95-105 %).
+        motor_damping_scale: factor on kd per joint (paper: 90-110 %).
+        joint_calibration_rad: offset added to every joint target (paper: +-0.02 rad).
+        foot_friction: robot-terrain sliding friction per foot (paper: [0.1, 2.0]).
+        foot_restitution: robot-terrain restitution per foot (paper: [0, 2.0]).
+        com_displacement_m: trunk centre-of-mass shift in x, y and z (paper: +-0.15 m).
+        ball_mass_kg: paper: [0.2, 0.4] kg.
+        ball_restitution: ball-terrain restitution (released code: [0, 1]).
+        ball_drag: C_D of a = -C_D v (paper: [-0.1, 0.5]); a terrain may narrow it.
+        camera_frame_rate: probability that a new ball detection arrives in a control
+            step (paper: [0.3, 0.7]).
+        ball_teleport_m: distance of a random ball teleport (paper: [0, 1] m).
+        ball_perturb_velocity_mps: magnitude of a random ball velocity kick (paper:
+            [0, 0.3] m/s).
+        robot_push_velocity_mps: max horizontal push added to the base velocity
+            (released code: 0.5 m/s every 7 s).
+        motor_resample_interval_steps: kp, kd and calibration are resampled this often
+            (released code: 450 control steps).
+        drag_resample_interval_s: ball drag resampled this often (released code: 19 s).
+        push_interval_s: robot push interval (released code: 7 s).
+        ball_teleport_interval_s: mean interval between ball teleports (ours: 10 s;
+            paper and released code silent). Each env draws its events independently.
+        ball_perturb_interval_s: mean interval between ball velocity kicks (ours: 7 s).
+        restitution_timeconst_s: contact time constant used with the restitution damping.
+        max_restitution: restitution clip for the physics (see module docstring).
+    """
+
+    enabled: bool = True
+    payload_kg: Range = (-1.0, 2.0)
+    motor_stiffness_scale: Range = (0.95, 1.05)
+    motor_damping_scale: Range = (0.9, 1.1)
+    joint_calibration_rad: Range = (-0.02, 0.02)
+    foot_friction: Range = (0.1, 2.0)
+    foot_restitution: Range = (0.0, 2.0)
+    com_displacement_m: Range = (-0.15, 0.15)
+    ball_mass_kg: Range = (0.2, 0.4)
+    ball_restitution: Range = (0.0, 1.0)
+    ball_drag: Range = (-0.1, 0.5)
+    camera_frame_rate: Range = (0.3, 0.7)
+    ball_teleport_m: Range = (0.0, 1.0)
+    ball_perturb_velocity_mps: Range = (0.0, 0.3)
+    robot_push_velocity_mps: Range = (0.0, 0.5)
+    motor_resample_interval_steps: int = 450
+    drag_resample_interval_s: float = 19.0
+    push_interval_s: float = 7.0
+    ball_teleport_interval_s: float = 10.0
+    ball_perturb_interval_s: float = 7.0
+    restitution_timeconst_s: float = 0.02
+    max_restitution: float = 0.95
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple) and not value[0] <= value[1]:
+                raise ValueError(f"domain randomisation range {f.name}={value}: low must be <= high")
+        if self.motor_resample_interval_steps < 1:
+            raise ValueError(f"motor_resample_interval_steps must be >= 1, got {self.motor_resample_interval_steps}")
+        if not 0.0 <= self.max_restitution < 1.0:
+            raise ValueError(f"max_restitution must be in [0, 1), got {self.max_restitution}")
+
+
+NOMINAL = {
+    "payload_kg": 0.0,
+    "motor_stiffness_scale": 1.0,
+    "motor_damping_scale": 1.0,
+    "joint_calibration_rad": 0.0,
+    "foot_friction": 1.0,
+    "foot_restitution": 0.0,
+    "com_displacement_m": 0.0,
+    "ball_mass_kg": 0.3,
+    "ball_restitution": 0.5,
+    "ball_drag": 0.0,
+    "camera_frame_rate": 1.0,
+}
+"""Values used when randomisation is disabled."""
+
+
+@dataclass
+class DRParams:
+    """Sampled parameters, one row per env (numpy float64)."""
+
+    motor_stiffness_scale: np.ndarray  # (N, joints)
+    motor_damping_scale: np.ndarray  # (N, joints)
+    joint_calibration_rad: np.ndarray  # (N, joints)
+    payload_kg: np.ndarray  # (N, 1)
+    com_displacement_m: np.ndarray  # (N, 3)
+    foot_friction: np.ndarray  # (N, feet)
+    foot_restitution: np.ndarray  # (N, feet)
+    ball_mass_kg: np.ndarray  # (N, 1)
+    ball_restitution: np.ndarray  # (N, 1)
+    ball_drag: np.ndarray  # (N, 1)
+    camera_frame_rate: np.ndarray  # (N, 1)
+
+    PRIVILEGED = (
+        "motor_stiffness_scale",
+        "motor_damping_scale",
+        "joint_calibration_rad",
+        "payload_kg",
+        "com_displacement_m",
+        "foot_friction",
+        "foot_restitution",
+        "ball_mass_kg",
+        "ball_restitution",
+        "ball_drag",
+    )
+    """Order of the DR block of the privileged state (released code)."""
+
+    def layout(self) -> list[tuple[str, int]]:
+        """(name, width) of each privileged block."""
+        return [(name, getattr(self, name).shape[1]) for name in self.PRIVILEGED]
+
+    def privileged(self, cfg: DomainRandCfg, drag_range: Range) -> np.ndarray:
+        """(N, 51 for Go1): DR parameters normalised to [0, 1]; the drag is physical."""
+        blocks = []
+        for name in self.PRIVILEGED:
+            value = getattr(self, name)
+            if name == "ball_drag":
+                blocks.append(value)
+                continue
+            low, high = getattr(cfg, name)
+            blocks.append((value - low) / (high - low) if high > low else np.zeros_like(value))
+        return np.concatenate(blocks, axis=1)
+
+
+def restitution_solref(e: np.ndarray, timeconst_s: float, max_restitution: float) -> np.ndarray:
+    """Direct-form solref (-k, -b), shape (*e.shape, 2), for restitution ``e``."""
+    zeta = restitution_to_dampratio(e, max_restitution)
+    k = np.full_like(zeta, 1.0 / timeconst_s**2)
+    return np.stack([-k, -2.0 * zeta / timeconst_s], axis=-1)
+
+
+def restitution_to_dampratio(e: np.ndarray, max_restitution: float) -> np.ndarray:
+    """zeta(e) = -ln e / sqrt(pi^2 + ln^2 e), e clipped to max_restitution; e <= 0 gives 1."""
+    e = np.asarray(e, dtype=float)
+    log_e = np.log(np.clip(e, 1e-12, max_restitution))
+    return np.where(e > 0.0, -log_e / np.sqrt(math.pi**2 + log_e**2), 1.0)
+
+
+class DomainRandomizer:
+    """Samples :class:`DRParams` for subsets of envs and writes them to the backend."""
+
+    def __init__(
+        self,
+        cfg: DomainRandCfg,
+        robot: RobotSpec,
+        ball: BallCfg,
+        index: SceneIndex,
+        num_envs: int,
+        drag_range: Range | None,
+        rng: np.random.Generator,
+    ) -> None:
+        self.cfg = cfg
+        self.robot = robot
+        self.ball = ball
+        self.index = index
+        self.rng = rng
+        self.drag_range = drag_range if drag_range is not None else cfg.ball_drag
+        nj, nf = robot.num_joints, robot.num_feet
+        widths = {
+            "motor_stiffness_scale": nj,
+            "motor_damping_scale": nj,
+            "joint_calibration_rad": nj,
+            "payload_kg": 1,
+            "com_displacement_m": 3,
+            "foot_friction": nf,
+            "foot_restitution": nf,
+            "ball_mass_kg": 1,
+            "ball_restitution": 1,
+            "ball_drag": 1,
+            "camera_frame_rate": 1,
+        }
+        self.params = DRParams(**{k: np.full((num_envs, w), NOMINAL[k]) for k, w in widths.items()})
+
+    def _range(self, name: str) -> Range:
+        return self.drag_range if name == "ball_drag" else getattr(self.cfg, name)
+
+    def sample(self, env_ids: np.ndarray, names: tuple[str, ...] | None = None) -> None:
+        """Resample ``names`` (default: all) for ``env_ids``."""
+        for f in fields(self.params):
+            if names is not None and f.name not in names:
+                continue
+            array = getattr(self.params, f.name)
+            if self.cfg.enabled:
+                low, high = self._range(f.name)
+                array[env_ids] = self.rng.uniform(low, high, size=(len(env_ids), array.shape[1]))
+            else:
+                nominal = NOMINAL[f.name] if f.name != "ball_drag" else float(np.mean(self.drag_range))
+                array[env_ids] = nominal
+
+    def apply(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Write the sampled parameters of ``env_ids`` into the backend's models."""
+        p, idx, cfg, model = self.params, self.index, self.cfg, backend.model
+        ids = torch.as_tensor(env_ids)
+        base = idx.base_body_id
+        backend.set_model_field("body_mass", ids, base, model.body_mass[base] + p.payload_kg[env_ids, 0])
+        backend.set_model_field("body_ipos", ids, base, model.body_ipos[base] + p.com_displacement_m[env_ids])
+        self.apply_motors(backend, env_ids)
+        feet = idx.foot_geom_ids
+        backend.set_model_field("geom_friction", ids, (feet, 0), p.foot_friction[env_ids])
+        solref = restitution_solref(p.foot_restitution[env_ids], cfg.restitution_timeconst_s, cfg.max_restitution)
+        backend.set_model_field("geom_solref", ids, feet, solref)
+        ball_id, ball_geom = idx.ball_body_id, idx.ball_geom_id
+        mass = p.ball_mass_kg[env_ids, 0]
+        ratio = inertia_ratio(self.ball)
+        backend.set_model_field("body_mass", ids, ball_id, mass)
+        inertia = ratio * mass * self.ball.radius_m**2
+        backend.set_model_field("body_inertia", ids, ball_id, np.repeat(inertia[:, None], 3, axis=1))
+        solref = restitution_solref(p.ball_restitution[env_ids, 0], cfg.restitution_timeconst_s, cfg.max_restitution)
+        backend.set_model_field("geom_solref", ids, ball_geom, solref)
+        self.apply_drag(backend, env_ids)
+
+    def apply_drag(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Ball drag as damping of the ball's horizontal dofs (see ``sim/ball.py``)."""
+        damping = drag_damping(
+            self.params.ball_drag[env_ids, 0], self.params.ball_mass_kg[env_ids, 0], inertia_ratio(self.ball)
+        )
+        dofs = np.arange(self.index.ball_qvel.start, self.index.ball_qvel.start + 2)
+        backend.set_model_field("dof_damping", torch.as_tensor(env_ids), dofs, np.repeat(damping[:, None], 2, axis=1))
+
+    def apply_motors(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Write only kp and kd (interval resampling)."""
+        p, ids = self.params, torch.as_tensor(env_ids)
+        kp = np.asarray(self.robot.kp_nm_per_rad) * p.motor_stiffness_scale[env_ids]
+        kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_damping_scale[env_ids]
+        backend.set_model_field("actuator_gainprm", ids, (slice(None), 0), kp)
+        backend.set_model_field("actuator_biasprm", ids, (slice(None), 1), -kp)
+        backend.set_model_field("actuator_biasprm", ids, (slice(None), 2), -kd)

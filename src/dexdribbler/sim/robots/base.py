@@ -1,0 +1,171 @@
+"""Robot definitions: everything the scene, backend and task read about a robot.
+
+A robot is one :class:`RobotSpec`. Scene building, the backend and the task read joint
+names, feet, cameras, default pose, PD gains and torque limits from it; no module outside
+``sim/robots`` knows Go1 constants. Adding a robot (the paper also trains Cassie and NAO)
+means writing one module that returns a ``RobotSpec``.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """Rigid-body inertia of one link.
+
+    Attributes:
+        mass_kg: mass.
+        com_m: centre of mass in the link frame (m).
+        inertia_kgm2: (ixx, iyy, izz, ixy, ixz, iyz) about the centre of mass, link axes.
+    """
+
+    mass_kg: float
+    com_m: Vec3
+    inertia_kgm2: tuple[float, float, float, float, float, float]
+
+    def tensor(self) -> np.ndarray:
+        """The 3x3 inertia tensor about the centre of mass."""
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia_kgm2
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+    def mirrored(self, axis: int) -> Inertial:
+        """The inertial reflected through the plane normal to ``axis`` (0 = x, 1 = y).
+
+        Reflection negates the com coordinate and the two products of inertia that
+        contain that axis.
+        """
+        com = list(self.com_m)
+        com[axis] = -com[axis]
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia_kgm2
+        if axis == 0:
+            ixy, ixz = -ixy, -ixz
+        elif axis == 1:
+            ixy, iyz = -ixy, -iyz
+        else:
+            raise ValueError(f"mirror axis must be 0 (x) or 1 (y), got {axis}")
+        return Inertial(self.mass_kg, (com[0], com[1], com[2]), (ixx, iyy, izz, ixy, ixz, iyz))
+
+
+def lump_inertials(parts: Sequence[tuple[Inertial, Vec3]]) -> Inertial:
+    """Combine rigidly attached parts into one inertial (parallel-axis theorem).
+
+    Each part is (inertial, origin of the part's frame in the common frame); part frames
+    are assumed axis-aligned with the common frame. I = sum_i [I_i + m_i (|d_i|^2 E - d_i d_i^T)],
+    d_i = com_i - com.
+    """
+    if not parts:
+        raise ValueError("lump_inertials needs at least one part")
+    masses = np.array([p.mass_kg for p, _ in parts])
+    coms = np.array([np.add(p.com_m, off) for p, off in parts])
+    mass = float(masses.sum())
+    com = (masses[:, None] * coms).sum(0) / mass
+    tensor = np.zeros((3, 3))
+    for (part, _), c, m in zip(parts, coms, masses, strict=True):
+        d = c - com
+        tensor += part.tensor() + m * (d @ d * np.eye(3) - np.outer(d, d))
+    return Inertial(
+        mass,
+        (float(com[0]), float(com[1]), float(com[2])),
+        (
+            float(tensor[0, 0]),
+            float(tensor[1, 1]),
+            float(tensor[2, 2]),
+            float(tensor[0, 1]),
+            float(tensor[0, 2]),
+            float(tensor[1, 2]),
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A camera frame on the robot's base body.
+
+    Attributes:
+        name: MuJoCo camera name.
+        pos_m: position in the base frame (m).
+        xyaxes: MuJoCo camera x and y axes in the base frame (the camera looks along -z).
+        fovy_deg: vertical field of view of the pinhole renderer (deg).
+        description: where it is on the real robot.
+    """
+
+    name: str
+    pos_m: Vec3
+    xyaxes: tuple[float, float, float, float, float, float]
+    fovy_deg: float
+    description: str
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """What the rest of the framework knows about a robot.
+
+    Attributes:
+        name: registry name.
+        base_body: name of the floating base body.
+        joint_names: actuated joints in policy order.
+        foot_sites: foot site names (one per foot, in the order of the gait clock).
+        foot_geoms: foot collision geom names, same order.
+        termination_bodies: bodies whose contact ends an episode (trunk, hips, thighs).
+        collision_penalty_bodies: bodies whose contact is penalised (thighs, calves).
+        default_joint_pos_rad: nominal joint angles, policy order.
+        kp_nm_per_rad: PD stiffness per joint.
+        kd_nms_per_rad: PD damping per joint.
+        torque_limit_nm: symmetric torque limit per joint.
+        joint_range_rad: (low, high) per joint.
+        init_base_height_m: base height above the ground at reset (default pose).
+        imu_site: name of the IMU site on the base.
+        cameras: camera frames on the base.
+        mjcf: builds the robot's MJCF (``<mujoco>`` with ``<default>``, ``<worldbody>``,
+            ``<actuator>``), ready to be merged into a scene.
+    """
+
+    name: str
+    base_body: str
+    joint_names: tuple[str, ...]
+    foot_sites: tuple[str, ...]
+    foot_geoms: tuple[str, ...]
+    termination_bodies: tuple[str, ...]
+    collision_penalty_bodies: tuple[str, ...]
+    default_joint_pos_rad: tuple[float, ...]
+    kp_nm_per_rad: tuple[float, ...]
+    kd_nms_per_rad: tuple[float, ...]
+    torque_limit_nm: tuple[float, ...]
+    joint_range_rad: tuple[tuple[float, float], ...]
+    init_base_height_m: float
+    imu_site: str
+    cameras: tuple[CameraSpec, ...]
+    mjcf: Callable[[], ET.Element]
+
+    def __post_init__(self) -> None:
+        n = len(self.joint_names)
+        for field in (
+            "default_joint_pos_rad",
+            "kp_nm_per_rad",
+            "kd_nms_per_rad",
+            "torque_limit_nm",
+            "joint_range_rad",
+        ):
+            if len(getattr(self, field)) != n:
+                raise ValueError(
+                    f"robot {self.name!r}: {field} has {len(getattr(self, field))} entries, "
+                    f"expected one per joint ({n})"
+                )
+        if len(self.foot_sites) != len(self.foot_geoms):
+            raise ValueError(f"robot {self.name!r}: foot_sites and foot_geoms differ in length")
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def num_feet(self) -> int:
+        return len(self.foot_sites)

@@ -1,0 +1,319 @@
+"""The simulated world: robot, ball and terrain in ``num_envs`` parallel copies.
+
+:class:`World` owns the backend and the domain randomiser; it resets envs to their initial
+state, steps them with joint targets, runs the interval events of the DR table (motor
+resampling, drag resampling, robot pushes, ball teleports and kicks), detects and resets
+unstable envs, and reads the state out as torch tensors in named frames (``_w`` world,
+``_b`` body). It knows nothing of rewards or observations: that is ``tasks/``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import torch
+
+from dexdribbler.sim.backend import Backend, make_backend
+from dexdribbler.sim.ball import BallCfg
+from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer
+from dexdribbler.sim.robots import RobotSpec, get_robot
+from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
+from dexdribbler.sim.terrains import Terrain, TerrainCfg, make_terrain
+
+
+@dataclass(frozen=True)
+class WorldCfg:
+    """Everything that defines the simulated world.
+
+    Attributes:
+        robot: robot registry name.
+        terrain: terrain and its parameters.
+        ball: ball geometry and initial state.
+        physics: solver settings and substeps per control step.
+        randomization: the DR table.
+        init_yaw_range_rad: initial base yaw is uniform in +-this.
+        max_abs_qvel: an env whose generalised velocity exceeds this (rad/s or m/s), or
+            that holds a NaN, is reset and counted as unstable.
+    """
+
+    robot: str = "go1"
+    terrain: TerrainCfg = field(default_factory=TerrainCfg)
+    ball: BallCfg = field(default_factory=BallCfg)
+    physics: PhysicsCfg = field(default_factory=PhysicsCfg)
+    randomization: DomainRandCfg = field(default_factory=DomainRandCfg)
+    init_yaw_range_rad: float = math.pi
+    max_abs_qvel: float = 200.0
+
+
+def compile_scene(cfg: WorldCfg) -> tuple[RobotSpec, Terrain, mujoco.MjModel, SceneIndex]:
+    """Build and compile the scene of ``cfg``."""
+    robot = get_robot(cfg.robot)
+    terrain = make_terrain(cfg.terrain)
+    model = mujoco.MjModel.from_xml_string(build_scene_xml(robot, terrain, cfg.ball, cfg.physics))
+    return robot, terrain, model, index_scene(model, robot)
+
+
+def quat_rotate_inverse(quat_wxyz: torch.Tensor, vec_w: torch.Tensor) -> torch.Tensor:
+    """Rotate world vectors into the frame of unit quaternions (w, x, y, z): R^T v."""
+    w, xyz = quat_wxyz[..., :1], quat_wxyz[..., 1:]
+    t = 2.0 * torch.cross(xyz, vec_w, dim=-1)
+    return vec_w - w * t + torch.cross(xyz, t, dim=-1)
+
+
+def yaw_from_quat(quat_wxyz: torch.Tensor) -> torch.Tensor:
+    """Heading (rad) of unit quaternions (w, x, y, z)."""
+    w, x, y, z = quat_wxyz.unbind(-1)
+    return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class World:
+    """``num_envs`` copies of the world on one backend (see module docstring)."""
+
+    def __init__(
+        self,
+        cfg: WorldCfg,
+        num_envs: int,
+        seed: int = 0,
+        backend: str = "cpu",
+        threads: int | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.num_envs = num_envs
+        self.robot, self.terrain, self.model, self.index = compile_scene(cfg)
+        self.backend: Backend = make_backend(backend, self.model, num_envs, threads=threads)
+        self.device = self.backend.device
+        self.rng = np.random.default_rng(seed)
+        self.randomizer = DomainRandomizer(
+            cfg.randomization, self.robot, cfg.ball, self.index, num_envs, self.terrain.drag_range, self.rng
+        )
+        self.control_dt_s = cfg.physics.control_dt_s
+        self.step_count = np.zeros(num_envs, dtype=np.int64)
+        """Control steps since each env's last reset."""
+        self.origin_offset_w = np.zeros((num_envs, 3))
+        """Horizontal shift of each env's frame (periodic terrains wrap the world)."""
+        self.unstable_resets = 0
+        """Envs reset because of NaN or exploding state, since construction."""
+        self.last_unstable = np.zeros(0, dtype=np.int64)
+        self._default_qpos = torch.as_tensor(self.robot.default_joint_pos_rad, dtype=torch.float64)
+        self._offset_t = torch.from_numpy(self.origin_offset_w)
+        self.reset()
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def base_pos_w(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.index.base_qpos][:, :3] + self._offset_t
+
+    @property
+    def base_quat_w(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.index.base_qpos][:, 3:7]
+
+    @property
+    def base_lin_vel_w(self) -> torch.Tensor:
+        return self.backend.qvel[:, self.index.base_qvel][:, :3]
+
+    @property
+    def base_lin_vel_b(self) -> torch.Tensor:
+        return quat_rotate_inverse(self.base_quat_w, self.base_lin_vel_w)
+
+    @property
+    def base_ang_vel_b(self) -> torch.Tensor:
+        """MuJoCo's free-joint angular velocity is already in the body frame."""
+        return self.backend.qvel[:, self.index.base_qvel][:, 3:6]
+
+    @property
+    def projected_gravity_b(self) -> torch.Tensor:
+        gravity_w = torch.tensor(self.model.opt.gravity, dtype=torch.float64)
+        gravity_w = (gravity_w / gravity_w.norm()).expand(self.num_envs, 3)
+        return quat_rotate_inverse(self.base_quat_w, gravity_w)
+
+    @property
+    def joint_pos(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.index.joint_qpos]
+
+    @property
+    def joint_vel(self) -> torch.Tensor:
+        return self.backend.qvel[:, self.index.joint_qvel]
+
+    @property
+    def ball_pos_w(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.index.ball_qpos][:, :3] + self._offset_t
+
+    @property
+    def ball_vel_w(self) -> torch.Tensor:
+        return self.backend.qvel[:, self.index.ball_qvel][:, :3]
+
+    @property
+    def foot_pos_w(self) -> torch.Tensor:
+        """(N, feet, 3) at the end of the last step."""
+        data = self.backend.sensordata[:, -1, self.index.foot_pos]
+        return data.reshape(self.num_envs, -1, 3) + self._offset_t[:, None, :]
+
+    @property
+    def foot_contact_force_w(self) -> torch.Tensor:
+        """(N, feet, 3) net contact force on each foot at the end of the last step."""
+        return self.backend.sensordata[:, -1, self.index.foot_force].reshape(self.num_envs, -1, 3)
+
+    @property
+    def body_contact_force(self) -> torch.Tensor:
+        """(N, contact bodies) largest contact force magnitude over the last step's substeps."""
+        data = self.backend.sensordata[:, :, self.index.body_contact]
+        return data.reshape(self.num_envs, data.shape[1], -1, 3).norm(dim=-1).amax(dim=1)
+
+    @property
+    def joint_torque(self) -> torch.Tensor:
+        """(N, joints) actuator torque at the end of the last step."""
+        return self.backend.sensordata[:, -1, self.index.joint_torque]
+
+    @property
+    def sim_time_s(self) -> torch.Tensor:
+        return self.backend.sim_time
+
+    # ------------------------------------------------------------------ reset
+    def all_envs(self) -> np.ndarray:
+        return np.arange(self.num_envs)
+
+    def reset(self, env_ids: np.ndarray | None = None) -> None:
+        """Resample every DR parameter of ``env_ids`` and put them in their initial state."""
+        ids = self.all_envs() if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        if len(ids) == 0:
+            return
+        self.randomizer.sample(ids)
+        self.randomizer.apply(self.backend, ids)
+        self.step_count[ids] = 0
+        self.origin_offset_w[ids] = 0.0
+        qpos, qvel = self.initial_state(ids)
+        self.backend.set_state(torch.as_tensor(ids), qpos, qvel)
+
+    def initial_state(self, ids: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Robot at the default pose with a random heading, ball at a random offset."""
+        n, rng, idx, ball = len(ids), self.rng, self.index, self.cfg.ball
+        qpos = np.tile(self.model.qpos0, (n, 1))
+        qvel = np.zeros((n, self.model.nv))
+        period = self.terrain.period_m
+        base_xy = rng.uniform(-period / 2, period / 2, size=(n, 2)) if period else np.zeros((n, 2))
+        yaw = rng.uniform(-self.cfg.init_yaw_range_rad, self.cfg.init_yaw_range_rad, size=n)
+        ground = self.terrain.height_at(base_xy[:, 0], base_xy[:, 1])
+        b = idx.base_qpos.start
+        qpos[:, b : b + 2] = base_xy
+        qpos[:, b + 2] = self.robot.init_base_height_m + ground + 0.01
+        qpos[:, b + 3 : b + 7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+        qpos[:, idx.joint_qpos] = self._default_qpos.numpy()
+        offset = rng.uniform(-ball.init_offset_range_m, ball.init_offset_range_m, size=(n, 2))
+        inside = (np.abs(offset[:, 0]) < 0.3 + ball.radius_m) & (np.abs(offset[:, 1]) < 0.15 + ball.radius_m)
+        offset[inside, 0] = np.where(offset[inside, 0] >= 0, 1.0, -1.0) * (0.3 + ball.radius_m)
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        ball_xy = base_xy + np.stack(
+            [cos * offset[:, 0] - sin * offset[:, 1], sin * offset[:, 0] + cos * offset[:, 1]], 1
+        )
+        c = idx.ball_qpos.start
+        qpos[:, c : c + 2] = ball_xy
+        qpos[:, c + 2] = ball.radius_m + self.terrain.height_at(ball_xy[:, 0], ball_xy[:, 1]) + 0.005
+        qpos[:, c + 3 : c + 7] = [1.0, 0.0, 0.0, 0.0]
+        v = idx.ball_qvel.start
+        qvel[:, v : v + 2] = rng.uniform(-ball.init_speed_range_mps, ball.init_speed_range_mps, size=(n, 2))
+        # rolling without slipping from the start: omega = z x v / r
+        qvel[:, v + 3] = -qvel[:, v + 1] / ball.radius_m
+        qvel[:, v + 4] = qvel[:, v] / ball.radius_m
+        return torch.from_numpy(qpos), torch.from_numpy(qvel)
+
+    # ------------------------------------------------------------------ step
+    def step(self, joint_targets_rad: torch.Tensor) -> np.ndarray:
+        """Advance all envs by one control step with the given joint targets.
+
+        The per-env joint calibration offset is added to the targets (released code).
+        Returns the ids of envs that were unstable and have been reset.
+        """
+        self._interval_events()
+        targets = joint_targets_rad.to(torch.float64) + torch.from_numpy(self.randomizer.params.joint_calibration_rad)
+        expected_time = self.backend.sim_time.numpy() + self.cfg.physics.substeps * self.cfg.physics.timestep_s
+        self.backend.step(targets, self.cfg.physics.substeps)
+        self.step_count += 1
+        bad = self._unstable(expected_time)
+        if len(bad):
+            self.unstable_resets += len(bad)
+            self.reset(bad)
+        self.last_unstable = bad
+        if self.terrain.period_m:
+            self._wrap(self.terrain.period_m)
+        return bad
+
+    def _unstable(self, expected_time: np.ndarray) -> np.ndarray:
+        qpos, qvel = self.backend.qpos.numpy(), self.backend.qvel.numpy()
+        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+        bounded = np.abs(np.nan_to_num(qvel, nan=np.inf)).max(axis=1) <= self.cfg.max_abs_qvel
+        # MuJoCo resets a diverging env itself (time back to 0): catch that too
+        in_time = np.abs(self.backend.sim_time.numpy() - expected_time) < 0.5 * self.cfg.physics.timestep_s
+        return np.flatnonzero(~(finite & bounded & in_time))
+
+    def _modify_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        t = torch.as_tensor(ids)
+        self.backend.set_state(t, torch.from_numpy(qpos), torch.from_numpy(qvel), time=self.backend.sim_time[t].clone())
+
+    def _wrap(self, period: float) -> None:
+        """Shift robot and ball back by whole periods once the robot leaves the centre one."""
+        b, c = self.index.base_qpos.start, self.index.ball_qpos.start
+        qpos = self.backend.qpos.numpy()
+        shift = period * np.round(qpos[:, b : b + 2] / period)
+        ids = np.flatnonzero(np.any(shift != 0, axis=1))
+        if len(ids) == 0:
+            return
+        new_qpos = qpos[ids].copy()
+        new_qpos[:, b : b + 2] -= shift[ids]
+        new_qpos[:, c : c + 2] -= shift[ids]
+        self.origin_offset_w[ids, :2] += shift[ids]
+        self._modify_state(ids, new_qpos, self.backend.qvel.numpy()[ids].copy())
+
+    def _events(self, interval_s: float) -> np.ndarray:
+        """Envs whose Poisson event (mean interval ``interval_s``) fires this step."""
+        if interval_s <= 0 or not self.cfg.randomization.enabled:
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(self.rng.random(self.num_envs) < self.control_dt_s / interval_s)
+
+    def _periodic(self, interval_s: float) -> np.ndarray:
+        every = max(1, round(interval_s / self.control_dt_s))
+        return np.flatnonzero((self.step_count > 0) & (self.step_count % every == 0))
+
+    def _interval_events(self) -> None:
+        dr, cfg = self.randomizer, self.cfg.randomization
+        if not cfg.enabled:
+            return
+        motors = np.flatnonzero((self.step_count > 0) & (self.step_count % cfg.motor_resample_interval_steps == 0))
+        if len(motors):
+            dr.sample(motors, ("motor_stiffness_scale", "motor_damping_scale", "joint_calibration_rad"))
+            dr.apply_motors(self.backend, motors)
+        drag = self._periodic(cfg.drag_resample_interval_s)
+        if len(drag):
+            dr.sample(drag, ("ball_drag",))
+            dr.apply_drag(self.backend, drag)
+        push, teleport, kick = (
+            self._periodic(cfg.push_interval_s),
+            self._events(cfg.ball_teleport_interval_s),
+            self._events(cfg.ball_perturb_interval_s),
+        )
+        ids = np.union1d(np.union1d(push, teleport), kick)
+        if len(ids) == 0:
+            return
+        qpos, qvel = self.backend.qpos.numpy()[ids].copy(), self.backend.qvel.numpy()[ids].copy()
+        b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
+        rows = np.isin(ids, push)
+        qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), cfg.robot_push_velocity_mps)
+        rows = np.isin(ids, teleport)
+        qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_teleport_m)
+        ground = self.terrain.height_at(qpos[rows, c], qpos[rows, c + 1])
+        qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self.cfg.ball.radius_m + ground + 0.005)
+        rows = np.isin(ids, kick)
+        qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_perturb_velocity_mps)
+        self._modify_state(ids, qpos, qvel)
+
+    def close(self) -> None:
+        self.backend.close()
+
+
+def _random_planar(rng: np.random.Generator, n: int, magnitude: tuple[float, float]) -> np.ndarray:
+    """n planar vectors, uniform direction, magnitude uniform in ``magnitude``."""
+    angle = rng.uniform(-np.pi, np.pi, size=n)
+    size = rng.uniform(*magnitude, size=n)
+    return np.stack([np.cos(angle), np.sin(angle)], axis=1) * size[:, None]

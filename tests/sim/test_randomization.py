@@ -1,0 +1,118 @@
+"""Domain randomisation: ranges, per-env values in the engine, restitution, intervals."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+import torch
+
+from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_to_dampratio
+from dexdribbler.sim.world import World, WorldCfg
+from tests.sim.helpers import quiet_world, stand
+
+
+def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
+    cfg = DomainRandCfg()
+    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=1)
+    params = world.randomizer.params
+    for f in fields(params):
+        values = getattr(params, f.name)
+        low, high = getattr(cfg, f.name)
+        assert values.min() >= low and values.max() <= high, f.name
+        assert values.std() > 0, f.name
+    assert params.payload_kg.shape == (64, 1) and params.motor_stiffness_scale.shape == (64, 12)
+    priv = params.privileged(cfg, cfg.ball_drag)
+    assert priv.shape == (64, 51)
+    assert sum(w for _, w in params.layout()) == 51
+    drag_col = priv[:, -1]
+    np.testing.assert_array_equal(drag_col, params.ball_drag[:, 0])  # physical, not normalised
+    assert priv[:, :-1].min() >= 0 and priv[:, :-1].max() <= 1
+
+
+def test_sampled_values_reach_each_env_model() -> None:
+    world = World(WorldCfg(), 3, seed=1, threads=1)
+    p, idx, base = world.randomizer.params, world.index, world.model
+    for env in range(3):
+        mass = world.backend.get_model_field("body_mass", env)
+        assert mass[idx.base_body_id] == pytest.approx(base.body_mass[idx.base_body_id] + p.payload_kg[env, 0])
+        assert mass[idx.ball_body_id] == pytest.approx(p.ball_mass_kg[env, 0])
+        ipos = world.backend.get_model_field("body_ipos", env)[idx.base_body_id]
+        np.testing.assert_allclose(ipos, base.body_ipos[idx.base_body_id] + p.com_displacement_m[env])
+        gain = world.backend.get_model_field("actuator_gainprm", env)[:, 0]
+        bias = world.backend.get_model_field("actuator_biasprm", env)
+        np.testing.assert_allclose(gain, 20.0 * p.motor_stiffness_scale[env])
+        np.testing.assert_allclose(bias[:, 1], -gain)
+        np.testing.assert_allclose(bias[:, 2], -0.5 * p.motor_damping_scale[env])
+        friction = world.backend.get_model_field("geom_friction", env)[idx.foot_geom_ids, 0]
+        np.testing.assert_allclose(friction, p.foot_friction[env])
+
+
+def test_restitution_maps_to_damping_ratio() -> None:
+    e = np.array([0.0, 0.25, 0.5, 0.9])
+    zeta = restitution_to_dampratio(e, max_restitution=0.95)
+    assert zeta[0] == 1.0
+    # inverse map: e = exp(-zeta pi / sqrt(1 - zeta^2))
+    np.testing.assert_allclose(np.exp(-zeta[1:] * np.pi / np.sqrt(1 - zeta[1:] ** 2)), e[1:])
+    assert restitution_to_dampratio(np.array([2.0]), 0.95)[0] == pytest.approx(
+        restitution_to_dampratio(np.array([0.95]), 0.95)[0]
+    )
+
+
+def _bounce_ratio(restitution: float) -> float:
+    world = quiet_world(1)
+    world.randomizer.params.ball_restitution[:] = restitution
+    world.randomizer.apply(world.backend, world.all_envs())
+    qpos, qvel = world.backend.qpos.clone(), world.backend.qvel.clone()
+    c, v = world.index.ball_qpos.start, world.index.ball_qvel.start
+    qpos[0, c : c + 3] = torch.tensor([2.0, 2.0, 0.09 + 0.3], dtype=torch.float64) + torch.cat(
+        [world.base_pos_w[0, :2], torch.zeros(1, dtype=torch.float64)]
+    )
+    qvel[0, v : v + 6] = 0.0
+    world.backend.set_state(torch.tensor([0]), qpos, qvel)
+    speeds = []
+    for _ in range(40):
+        world.step(stand(world))
+        speeds.append(world.ball_vel_w[0, 2].item())
+    impact = -min(speeds)
+    return max(speeds) / impact
+
+
+def test_ball_restitution_changes_the_bounce() -> None:
+    low, high = _bounce_ratio(0.1), _bounce_ratio(0.8)
+    assert low < 0.35
+    assert high == pytest.approx(0.8, abs=0.15)
+
+
+def test_motor_parameters_resample_on_their_interval() -> None:
+    cfg = DomainRandCfg(motor_resample_interval_steps=5, ball_teleport_interval_s=0, ball_perturb_interval_s=0)
+    world = World(WorldCfg(randomization=cfg), 2, seed=0, threads=1)
+    before = world.backend.get_model_field("actuator_gainprm", 0)[:, 0].copy()
+    for _ in range(5):
+        world.step(stand(world))
+    np.testing.assert_array_equal(world.backend.get_model_field("actuator_gainprm", 0)[:, 0], before)
+    world.step(stand(world))
+    after = world.backend.get_model_field("actuator_gainprm", 0)[:, 0]
+    assert not np.allclose(after, before)
+    np.testing.assert_allclose(after, 20.0 * world.randomizer.params.motor_stiffness_scale[0])
+
+
+def test_disabled_randomisation_gives_nominal_values() -> None:
+    world = quiet_world(2)
+    p = world.randomizer.params
+    np.testing.assert_array_equal(p.payload_kg, 0.0)
+    np.testing.assert_array_equal(p.motor_stiffness_scale, 1.0)
+    np.testing.assert_array_equal(p.ball_drag, np.mean(DomainRandCfg().ball_drag))
+
+
+def test_bad_ranges_are_rejected_with_their_name() -> None:
+    with pytest.raises(ValueError, match=r"payload_kg=\(2.0, -1.0\)"):
+        DomainRandCfg(payload_kg=(2.0, -1.0))
+    with pytest.raises(ValueError, match="max_restitution"):
+        DomainRandCfg(max_restitution=1.5)
+
+
+def test_privileged_order_is_the_released_one() -> None:
+    assert DRParams.PRIVILEGED[:3] == ("motor_stiffness_scale", "motor_damping_scale", "joint_calibration_rad")
+    assert DRParams.PRIVILEGED[-1] == "ball_drag"
