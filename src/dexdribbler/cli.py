@@ -28,10 +28,13 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
+    from dexdribbler.play import PlayCfg
+    from dexdribbler.play import main as play
 
     return {
         ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
-        ("describe",): Command(DescribeCfg, describe, "robot, scene, terrains and DR ranges"),
+        ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
+        ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),
     }
 
 

@@ -23,6 +23,31 @@ class DescribeCfg:
     xml: bool = False
 
 
+def describe_task() -> str:
+    """Observation layout (name, slice, scale, noise) and reward terms with scales."""
+    from dexdribbler.tasks.config import DribbleEnvCfg
+    from dexdribbler.tasks.env import DribbleEnv
+    from dexdribbler.tasks.layout import critic_terms, estimator_terms
+    from dexdribbler.tasks.observations import POLICY_TERMS, layout
+
+    cfg = DribbleEnvCfg()
+    env = DribbleEnv(cfg, 1, threads=1)
+    hist = cfg.observations.history_length
+    lines = [f"observation group 'policy': {hist} steps x 49 (oldest first); one step:"]
+    groups = (("", POLICY_TERMS), ("critic", critic_terms(env)), ("estimator", estimator_terms(env)))
+    for title, terms in groups:
+        if title:
+            lines += ["", f"observation group {title!r}:"]
+        lines.append(f"  {'name':<28} {'slice':>9} {'scale':>6} {'noise':>6}  unit")
+        for name, sl, term in layout(terms):
+            lines.append(f"  {name:<28} {f'{sl.start}:{sl.stop}':>9} {term.scale:>6g} {term.noise:>6g}  {term.unit}")
+    lines += ["", f"reward terms (x dt = {env.dt_s:g} s; r = r_pos exp(r_neg / {cfg.rewards.negative_sigma:g})):"]
+    lines += [f"  {name:<32} {scale:>+9g}" for name, scale in cfg.rewards.scales.items()]
+    lines += [f"shaping: {cfg.shaping.mode}; guidance: {cfg.guidance.mode}"]
+    env.close()
+    return "\n".join(lines)
+
+
 def describe_text(cfg: DescribeCfg) -> str:
     """The tables ``describe`` prints."""
     robot = get_robot(cfg.robot)
@@ -50,15 +75,14 @@ def describe_text(cfg: DescribeCfg) -> str:
     lines += ["", "domain randomisation (uniform ranges; see docs/simulation.md):"]
     dr = DomainRandCfg()
     lines += [f"  {f.name:<32} {getattr(dr, f.name)}" for f in fields(dr)]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + describe_task()
 
 
 def main(cfg: DescribeCfg) -> None:
     if cfg.xml:
         from dexdribbler.sim.scene import build_scene_xml
-        from dexdribbler.sim.world import WorldCfg as _W
 
-        w = _W(robot=cfg.robot)
+        w = WorldCfg(robot=cfg.robot)
         print(build_scene_xml(get_robot(cfg.robot), make_terrain(w.terrain), w.ball, w.physics))
         return
     print(describe_text(cfg))

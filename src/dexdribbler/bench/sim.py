@@ -12,6 +12,10 @@ Env-side torch math runs on one intra-op thread (``utils.threads``), as during r
   by reading out the state a task needs (base pose and velocities in world and body
   frame, joints, ball, feet, contact forces, torques).
 
+With ``--task``, ``full`` is instead the whole dribbling-task step
+(:meth:`DribbleEnv.step`: the world step plus observations with history, lag and noise,
+every reward term, guidance, Raibert targets, shaping, terminations and auto-reset).
+
 ``ratio`` = full / raw env steps per second: the median over back-to-back block pairs.
 ``env_steps_per_s`` and ``raw_env_steps_per_s`` are the medians over blocks.
 """
@@ -43,6 +47,7 @@ class BenchSimCfg:
         backend: physics backend.
         seed: seed of the world and the targets.
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
+        task: measure the full dribbling-task step instead of the world step.
         json: print one JSON object instead of a table.
     """
 
@@ -53,6 +58,7 @@ class BenchSimCfg:
     backend: str = "cpu"
     seed: int = 0
     blocks: int = 10
+    task: bool = False
     json: bool = False
 
 
@@ -84,28 +90,37 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     if cfg.blocks < 1:
         raise ValueError(f"--blocks must be >= 1, got {cfg.blocks}")
     threads = default_threads() if cfg.threads is None else cfg.threads
-    world = World(
-        WorldCfg(terrain=TerrainCfg(name=cfg.terrain)),
-        cfg.num_envs,
-        seed=cfg.seed,
-        backend=cfg.backend,
-        threads=threads,
-    )
-    substeps = world.cfg.physics.substeps
+    world_cfg = WorldCfg(terrain=TerrainCfg(name=cfg.terrain))
     gen = torch.Generator().manual_seed(cfg.seed)
+    if cfg.task:
+        from dexdribbler.tasks.config import DribbleEnvCfg
+        from dexdribbler.tasks.env import DribbleEnv
+
+        env = DribbleEnv(
+            DribbleEnvCfg(world=world_cfg), cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads
+        )
+        world = env.world
+        actions = [0.5 * torch.randn(cfg.num_envs, env.num_actions, generator=gen) for _ in range(8)]
+    else:
+        world = World(world_cfg, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads)
+    substeps = world.cfg.physics.substeps
     default = torch.as_tensor(world.robot.default_joint_pos_rad, dtype=torch.float64)
     targets = [default + 0.25 * torch.randn(cfg.num_envs, world.robot.num_joints, generator=gen) for _ in range(8)]
     block_s = cfg.seconds / (2 * cfg.blocks)
     rates: dict[str, list[float]] = {"raw": [], "full": []}
 
     def full_step(i: int) -> None:
-        world.step(targets[i % len(targets)])
-        read_state(world)
+        if cfg.task:
+            env.step(actions[i % len(actions)])
+        else:
+            world.step(targets[i % len(targets)])
+            read_state(world)
 
     def raw_step(i: int) -> None:
         world.backend.raw_step(substeps)
 
-    with torch_threads(1):  # as during rollouts: the cores belong to the physics threads
+    # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
+    with torch_threads(1), torch.inference_mode():
         for i in range(3):  # warm-up: buffers, first contacts
             full_step(i)
             raw_step(i)
@@ -133,6 +148,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "timestep_s": world.cfg.physics.timestep_s,
         "terrain": cfg.terrain,
         "backend": cfg.backend,
+        "measured": "task step" if cfg.task else "world step",
         "seconds": cfg.seconds,
         "unstable_resets": world.unstable_resets,
         "env_torch_threads": 1,

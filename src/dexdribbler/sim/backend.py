@@ -69,6 +69,11 @@ class Backend(ABC):
         ``values`` has shape (len(env_ids), *model.<name>[index].shape).
         """
 
+    def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:
+        """Several :meth:`set_model_field` writes for the same envs (backends may batch them)."""
+        for name, index, values in updates:
+            self.set_model_field(name, env_ids, index, values)
+
     @abstractmethod
     def get_model_field(self, name: str, env_id: int) -> np.ndarray:
         """A copy of ``model.<name>`` of one env."""

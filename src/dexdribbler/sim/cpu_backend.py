@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -108,6 +109,16 @@ class CpuBackend(Backend):
             raise ValueError(f"set_model_field({name!r}): {len(values)} values for {len(ids)} envs")
         for value, env in zip(values, ids, strict=True):
             getattr(self.models[env], name)[index] = value
+
+    def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:
+        ids = np.asarray(env_ids.cpu(), dtype=np.int64)
+        for name, _, values in updates:
+            if len(values) != len(ids):
+                raise ValueError(f"set_model_fields({name!r}): {len(values)} values for {len(ids)} envs")
+        for row, env in enumerate(ids):
+            model = self.models[env]
+            for name, index, values in updates:
+                getattr(model, name)[index] = values[row]
 
     def get_model_field(self, name: str, env_id: int) -> np.ndarray:
         return np.array(getattr(self.models[env_id], name))

@@ -214,12 +214,15 @@ class DomainRandomizer:
             "camera_frame_rate": 1,
         }
         self.params = DRParams(**{k: np.full((num_envs, w), NOMINAL[k]) for k, w in widths.items()})
+        self.version = 0
+        """Incremented whenever any parameter changes (lets readers cache derived arrays)."""
 
     def _range(self, name: str) -> Range:
         return self.drag_range if name == "ball_drag" else getattr(self.cfg, name)
 
     def sample(self, env_ids: np.ndarray, names: tuple[str, ...] | None = None) -> None:
         """Resample ``names`` (default: all) for ``env_ids``."""
+        self.version += 1
         for f in fields(self.params):
             if names is not None and f.name not in names:
                 continue
@@ -231,41 +234,47 @@ class DomainRandomizer:
                 nominal = NOMINAL[f.name] if f.name != "ball_drag" else float(np.mean(self.drag_range))
                 array[env_ids] = nominal
 
-    def apply(self, backend: Backend, env_ids: np.ndarray) -> None:
-        """Write the sampled parameters of ``env_ids`` into the backend's models."""
-        p, idx, cfg, model = self.params, self.index, self.cfg, backend.model
-        ids = torch.as_tensor(env_ids)
-        base = idx.base_body_id
-        backend.set_model_field("body_mass", ids, base, model.body_mass[base] + p.payload_kg[env_ids, 0])
-        backend.set_model_field("body_ipos", ids, base, model.body_ipos[base] + p.com_displacement_m[env_ids])
-        self.apply_motors(backend, env_ids)
-        feet = idx.foot_geom_ids
-        backend.set_model_field("geom_friction", ids, (feet, 0), p.foot_friction[env_ids])
-        solref = restitution_solref(p.foot_restitution[env_ids], cfg.restitution_timeconst_s, cfg.max_restitution)
-        backend.set_model_field("geom_solref", ids, feet, solref)
-        ball_id, ball_geom = idx.ball_body_id, idx.ball_geom_id
-        mass = p.ball_mass_kg[env_ids, 0]
-        ratio = inertia_ratio(self.ball)
-        backend.set_model_field("body_mass", ids, ball_id, mass)
-        inertia = ratio * mass * self.ball.radius_m**2
-        backend.set_model_field("body_inertia", ids, ball_id, np.repeat(inertia[:, None], 3, axis=1))
-        solref = restitution_solref(p.ball_restitution[env_ids, 0], cfg.restitution_timeconst_s, cfg.max_restitution)
-        backend.set_model_field("geom_solref", ids, ball_geom, solref)
-        self.apply_drag(backend, env_ids)
+    def _motor_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
+        p = self.params
+        kp = np.asarray(self.robot.kp_nm_per_rad) * p.motor_stiffness_scale[env_ids]
+        kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_damping_scale[env_ids]
+        return [
+            ("actuator_gainprm", (slice(None), 0), kp),
+            ("actuator_biasprm", (slice(None), 1), -kp),
+            ("actuator_biasprm", (slice(None), 2), -kd),
+        ]
 
-    def apply_drag(self, backend: Backend, env_ids: np.ndarray) -> None:
-        """Ball drag as damping of the ball's horizontal dofs (see ``sim/ball.py``)."""
+    def _drag_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
         damping = drag_damping(
             self.params.ball_drag[env_ids, 0], self.params.ball_mass_kg[env_ids, 0], inertia_ratio(self.ball)
         )
         dofs = np.arange(self.index.ball_qvel.start, self.index.ball_qvel.start + 2)
-        backend.set_model_field("dof_damping", torch.as_tensor(env_ids), dofs, np.repeat(damping[:, None], 2, axis=1))
+        return [("dof_damping", dofs, np.repeat(damping[:, None], 2, axis=1))]
+
+    def apply(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Write the sampled parameters of ``env_ids`` into the backend's models."""
+        p, idx, cfg, model = self.params, self.index, self.cfg, backend.model
+        base, ball_id, ball_geom = idx.base_body_id, idx.ball_body_id, idx.ball_geom_id
+        mass = p.ball_mass_kg[env_ids, 0]
+        inertia = inertia_ratio(self.ball) * mass * self.ball.radius_m**2
+        tc, e_max = cfg.restitution_timeconst_s, cfg.max_restitution
+        updates = [
+            ("body_mass", base, model.body_mass[base] + p.payload_kg[env_ids, 0]),
+            ("body_ipos", base, model.body_ipos[base] + p.com_displacement_m[env_ids]),
+            ("geom_friction", (idx.foot_geom_ids, 0), p.foot_friction[env_ids]),
+            ("geom_solref", idx.foot_geom_ids, restitution_solref(p.foot_restitution[env_ids], tc, e_max)),
+            ("body_mass", ball_id, mass),
+            ("body_inertia", ball_id, np.repeat(inertia[:, None], 3, axis=1)),
+            ("geom_solref", ball_geom, restitution_solref(p.ball_restitution[env_ids, 0], tc, e_max)),
+            *self._motor_updates(env_ids),
+            *self._drag_updates(env_ids),
+        ]
+        backend.set_model_fields(torch.as_tensor(env_ids), updates)
+
+    def apply_drag(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Ball drag as damping of the ball's horizontal dofs (see ``sim/ball.py``)."""
+        backend.set_model_fields(torch.as_tensor(env_ids), self._drag_updates(env_ids))
 
     def apply_motors(self, backend: Backend, env_ids: np.ndarray) -> None:
         """Write only kp and kd (interval resampling)."""
-        p, ids = self.params, torch.as_tensor(env_ids)
-        kp = np.asarray(self.robot.kp_nm_per_rad) * p.motor_stiffness_scale[env_ids]
-        kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_damping_scale[env_ids]
-        backend.set_model_field("actuator_gainprm", ids, (slice(None), 0), kp)
-        backend.set_model_field("actuator_biasprm", ids, (slice(None), 1), -kp)
-        backend.set_model_field("actuator_biasprm", ids, (slice(None), 2), -kd)
+        backend.set_model_fields(torch.as_tensor(env_ids), self._motor_updates(env_ids))

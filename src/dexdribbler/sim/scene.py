@@ -83,6 +83,11 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
     sensor = ET.SubElement(root, "sensor")
     for site in robot.foot_sites:
         ET.SubElement(sensor, "framepos", name=f"{site}_pos", objtype="site", objname=site)
+    for site in robot.foot_sites:
+        ET.SubElement(sensor, "framelinvel", name=f"{site}_vel", objtype="site", objname=site)
+    ref = robot.ball_reference_body
+    ET.SubElement(sensor, "framepos", name=f"{ref}_origin_pos", objtype="xbody", objname=ref)
+    ET.SubElement(sensor, "framelinvel", name=f"{ref}_origin_vel", objtype="xbody", objname=ref)
     for geom in robot.foot_geoms:
         ET.SubElement(sensor, "contact", name=f"{geom}_force", geom1=geom, num="1", data="force", reduce="netforce")
     for body in contact_bodies(robot):
@@ -118,6 +123,9 @@ class SceneIndex:
     ball_qvel: slice
     foot_geom_ids: np.ndarray
     foot_pos: slice
+    foot_vel: slice
+    reference_pos: slice
+    reference_vel: slice
     foot_force: slice
     body_contact: slice
     """Contact force (world xyz, N) of each of ``contact_bodies``: 3 values a body."""
@@ -181,6 +189,9 @@ def index_scene(model: mujoco.MjModel, robot: RobotSpec) -> SceneIndex:
         ball_qvel=slice(cv, cv + 6),
         foot_geom_ids=np.array([obj(mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.foot_geoms]),
         foot_pos=_sensor_block(model, [f"{s}_pos" for s in robot.foot_sites]),
+        foot_vel=_sensor_block(model, [f"{s}_vel" for s in robot.foot_sites]),
+        reference_pos=_sensor_block(model, [f"{robot.ball_reference_body}_origin_pos"]),
+        reference_vel=_sensor_block(model, [f"{robot.ball_reference_body}_origin_vel"]),
         foot_force=_sensor_block(model, [f"{g}_force" for g in robot.foot_geoms]),
         body_contact=_sensor_block(model, [f"{b}_contact" for b in bodies]),
         contact_body_names=bodies,

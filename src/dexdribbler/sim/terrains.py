@@ -112,10 +112,10 @@ def make_terrain(cfg: TerrainCfg) -> Terrain:
 def _plane(cfg: TerrainCfg, z: float = 0.0) -> Callable[[ET.Element, ET.Element], None]:
     def add(asset: ET.Element, worldbody: ET.Element) -> None:
         ET.SubElement(
-            asset, "texture", name="grid", type="2d", builtin="checker", width="512", height="512",
+            asset, "texture", name="grid", type="2d", builtin="checker", width="64", height="64",
             rgb1="0.25 0.42 0.25", rgb2="0.2 0.36 0.2",
         )  # fmt: skip
-        ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat="1 1", texuniform="true")
+        ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat="2 2", texuniform="true")
         ET.SubElement(
             worldbody, "geom", name="floor", type="plane", size="0 0 0.05", pos=f"0 0 {z:g}", material="grid",
             friction=f"{cfg.floor_friction:g} 0.005 0.0001", contype=FLOOR_CONTYPE, conaffinity=FLOOR_CONAFFINITY,

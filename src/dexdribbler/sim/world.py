@@ -152,6 +152,28 @@ class World:
         return data.reshape(self.num_envs, -1, 3) + self._offset_t[:, None, :]
 
     @property
+    def foot_vel_w(self) -> torch.Tensor:
+        """(N, feet, 3) foot site linear velocities at the end of the last step."""
+        return self.backend.sensordata[:, -1, self.index.foot_vel].reshape(self.num_envs, -1, 3)
+
+    @property
+    def reference_pos_w(self) -> torch.Tensor:
+        """(N, 3) origin of the robot's ball reference body (Go1: FR thigh shoulder)."""
+        return self.backend.sensordata[:, -1, self.index.reference_pos] + self._offset_t
+
+    @property
+    def reference_vel_w(self) -> torch.Tensor:
+        return self.backend.sensordata[:, -1, self.index.reference_vel]
+
+    @property
+    def ground_height_at_base(self) -> torch.Tensor:
+        """(N,) terrain height under the base (m)."""
+        if self.terrain.period_m is None and self.terrain.name != "gravel":
+            return torch.zeros(self.num_envs, dtype=torch.float64)
+        xy = self.backend.qpos.numpy()[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
+        return torch.from_numpy(np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64))
+
+    @property
     def foot_contact_force_w(self) -> torch.Tensor:
         """(N, feet, 3) net contact force on each foot at the end of the last step."""
         return self.backend.sensordata[:, -1, self.index.foot_force].reshape(self.num_envs, -1, 3)

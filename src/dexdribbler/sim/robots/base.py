@@ -123,6 +123,9 @@ class RobotSpec:
         joint_range_rad: (low, high) per joint.
         init_base_height_m: base height above the ground at reset (default pose).
         imu_site: name of the IMU site on the base.
+        ball_reference_body: body whose origin the dribbling rewards measure the ball
+            from (DribbleBot: the FR thigh shoulder).
+        abduction_joints: hip abduction joints (the action scale is halved on them).
         cameras: camera frames on the base.
         mjcf: builds the robot's MJCF (``<mujoco>`` with ``<default>``, ``<worldbody>``,
             ``<actuator>``), ready to be merged into a scene.
@@ -142,6 +145,8 @@ class RobotSpec:
     joint_range_rad: tuple[tuple[float, float], ...]
     init_base_height_m: float
     imu_site: str
+    ball_reference_body: str
+    abduction_joints: tuple[str, ...]
     cameras: tuple[CameraSpec, ...]
     mjcf: Callable[[], ET.Element]
 

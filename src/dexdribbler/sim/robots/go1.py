@@ -263,6 +263,8 @@ def go1() -> RobotSpec:
         joint_range_rad=_per_joint(JOINT_RANGE_RAD),
         init_base_height_m=0.34,
         imu_site="imu",
+        ball_reference_body="FR_thigh",
+        abduction_joints=tuple(f"{leg}_hip_joint" for leg in LEGS),
         cameras=GO1_CAMERAS,
         mjcf=build_mjcf,
     )

@@ -1,0 +1,167 @@
+"""``dexdribbler play``: watch the env run a policy.
+
+With a display, the MuJoCo viewer shows env 0 in real time; without one (or with
+``--video``), frames are rendered offscreen (EGL on headless machines) into an MP4. The
+commanded ball velocity (green), the guidance's reference body velocity (orange) and the
+Raibert foot targets (orange dots) are drawn into the scene.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dexdribbler.sim.terrains import TerrainCfg
+from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.utils.atomic import atomic_path
+
+
+@dataclass
+class PlayCfg:
+    """Options of ``dexdribbler play``.
+
+    Attributes:
+        policy: scripted policy (zero, stand, random) when no checkpoint is given.
+        checkpoint: a trained checkpoint to play instead of a scripted policy.
+        seconds: how long to play.
+        terrain: terrain name.
+        video: write an MP4 here instead of opening the viewer.
+        width: video width (px).
+        height: video height (px).
+        seed: seed of the env and the random policy.
+        command: fixed ball-velocity command (vx, vy) in m/s; empty keeps the sampled ones.
+    """
+
+    policy: str = "zero"
+    checkpoint: str | None = None
+    seconds: float = 10.0
+    terrain: str = "flat"
+    video: str | None = None
+    width: int = 640
+    height: int = 480
+    seed: int = 0
+    command: tuple[float, ...] = field(default_factory=tuple)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _load_policy(cfg: PlayCfg, env: object):
+    from dexdribbler.policies import scripted_policy
+
+    if cfg.checkpoint:
+        from dexdribbler.learning.checkpoint import load_policy
+
+        return load_policy(cfg.checkpoint, env)
+    return scripted_policy(cfg.policy, env, seed=cfg.seed)  # type: ignore[arg-type]
+
+
+def _add_markers(scene: object, env: object) -> None:
+    import mujoco
+
+    state = env.guidance_state  # type: ignore[attr-defined]
+    base = env.world.base_pos_w[0].numpy()  # type: ignore[attr-defined]
+    ball = env.world.ball_pos_w[0].numpy()  # type: ignore[attr-defined]
+    arrows = [(ball, env.command_w[0].numpy(), (0.1, 0.9, 0.1, 1.0))]  # type: ignore[attr-defined]
+    if state:
+        arrows.append((base, state["v_ref_w"][0].numpy(), (1.0, 0.55, 0.0, 1.0)))
+    for origin, vec, rgba in arrows:
+        if scene.ngeom >= scene.maxgeom or np.linalg.norm(vec) < 1e-3:  # type: ignore[attr-defined]
+            continue
+        start = np.array([origin[0], origin[1], origin[2] + 0.25])
+        end = start + np.array([vec[0], vec[1], 0.0]) * 0.5
+        geom = scene.geoms[scene.ngeom]  # type: ignore[attr-defined]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.zeros(9), np.array(rgba))
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.015, start, end)
+        scene.ngeom += 1  # type: ignore[attr-defined]
+    if state:
+        for target in state["foot_targets_w"][0].numpy():
+            if scene.ngeom >= scene.maxgeom:  # type: ignore[attr-defined]
+                break
+            pos = np.array([target[0], target[1], 0.01])
+            mujoco.mjv_initGeom(
+                scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.02, 0, 0]),  # type: ignore[attr-defined]
+                pos, np.eye(3).ravel(), np.array([1.0, 0.55, 0.0, 0.8]),
+            )  # fmt: skip
+            scene.ngeom += 1  # type: ignore[attr-defined]
+
+
+def run_play(cfg: PlayCfg) -> Path | None:
+    """Play; returns the video path when one was written."""
+    if cfg.seconds <= 0:
+        raise ValueError(f"--seconds must be > 0, got {cfg.seconds}")
+    if cfg.command and len(cfg.command) != 2:
+        raise ValueError(f"--command takes two values (vx vy), got {list(cfg.command)}")
+    headless = cfg.video is not None or not _has_display()
+    if headless:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    from dexdribbler.tasks.env import DribbleEnv
+
+    env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
+    env = DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
+    policy = _load_policy(cfg, env)
+    data = mujoco.MjData(env.world.model)
+    steps = round(cfg.seconds / env.dt_s)
+    obs = env.get_observations()
+
+    def sync() -> None:
+        data.qpos[:] = env.world.backend.qpos[0].numpy()
+        data.qvel[:] = env.world.backend.qvel[0].numpy()
+        mujoco.mj_forward(env.world.model, data)
+
+    def step() -> None:
+        nonlocal obs
+        if cfg.command:
+            env.command_w[:] = torch.tensor(cfg.command)
+        with torch.inference_mode():
+            obs, *_ = env.step(policy(obs))
+
+    if not headless:
+        import mujoco.viewer
+
+        with mujoco.viewer.launch_passive(env.world.model, data) as viewer:
+            for _ in range(steps):
+                if not viewer.is_running():
+                    break
+                start = time.perf_counter()
+                step()
+                sync()
+                viewer.sync()
+                time.sleep(max(0.0, env.dt_s - (time.perf_counter() - start)))
+        env.close()
+        return None
+
+    import imageio.v2 as imageio
+
+    path = Path(cfg.video or "play.mp4")
+    renderer = mujoco.Renderer(env.world.model, cfg.height, cfg.width)
+    camera = mujoco.MjvCamera()
+    camera.distance, camera.azimuth, camera.elevation = 2.2, 135.0, -25.0
+    fps = round(1.0 / env.dt_s)
+    with atomic_path(path) as tmp:
+        writer = imageio.get_writer(tmp, fps=fps, format="FFMPEG", codec="libx264", macro_block_size=1)
+        for _ in range(steps):
+            step()
+            sync()
+            camera.lookat[:] = data.qpos[:3]
+            renderer.update_scene(data, camera)
+            _add_markers(renderer.scene, env)
+            writer.append_data(renderer.render())
+        writer.close()
+    renderer.close()
+    env.close()
+    print(f"wrote {path} ({steps} frames, {fps} fps)")
+    return path
+
+
+def main(cfg: PlayCfg) -> None:
+    run_play(cfg)

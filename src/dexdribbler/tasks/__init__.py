@@ -1,0 +1,1 @@
+"""The dribbling MDP: commands, gait clock, observations, rewards, terminations, the env."""

@@ -1,0 +1,389 @@
+"""The dribbling environment, in the interface rsl-rl-lib expects (``rsl_rl.env.VecEnv``).
+
+``step(actions)`` returns (observations, rewards, dones, extras): observations a TensorDict
+of the groups ``policy`` (25-step history of the 49-value step observation), ``critic``
+(step observation without noise + privileged state) and ``estimator`` (the estimator's
+targets); ``extras["time_outs"]`` marks timeouts; ``extras["log"]`` carries every reward
+term, the guidance and shaping figures and the termination causes. Envs reset themselves
+inside ``step``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from dexdribbler.guidance.feedback import integrate_relative_velocity, reference_velocity
+from dexdribbler.guidance.raibert import raibert_foot_targets_yaw
+from dexdribbler.guidance.shaping import shape, shaping_factor
+from dexdribbler.sim.world import World
+from dexdribbler.tasks import rewards as R
+from dexdribbler.tasks import terminations as T
+from dexdribbler.tasks.commands import sample_commands
+from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.tasks.gait import advance_gait_index, clock_inputs, desired_contact_states, foot_indices
+from dexdribbler.tasks.layout import critic_terms, estimator_terms
+from dexdribbler.tasks.observations import POLICY_TERMS, ball_pos_in_body, predicted_ball_positions, scale_vector
+from dexdribbler.tasks.state import Snapshot, read_snapshot, rotate_yaw, rotate_yaw_inverse
+
+TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
+
+
+class DribbleEnv(VecEnv):
+    """Batched dribbling MDP on a :class:`World` (see module docstring)."""
+
+    def __init__(
+        self,
+        cfg: DribbleEnvCfg,
+        num_envs: int,
+        seed: int = 0,
+        backend: str = "cpu",
+        threads: int | None = None,
+        device: str = "cpu",
+    ) -> None:
+        self.cfg = cfg
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        self.world = World(cfg.world, num_envs, seed=seed, backend=backend, threads=threads)
+        self.robot = self.world.robot
+        self.dt_s = self.world.control_dt_s
+        self.num_actions = self.robot.num_joints
+        self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
+        self.command_interval = max(1, round(cfg.commands.resample_interval_s / self.dt_s))
+        self.generator = torch.Generator().manual_seed(seed)
+        dev, nj = self.device, self.robot.num_joints
+        self.default_joint_pos = torch.tensor(self.robot.default_joint_pos_rad, device=dev)
+        ranges = torch.tensor(self.robot.joint_range_rad, device=dev)
+        self.joint_low, self.joint_high = ranges[:, 0], ranges[:, 1]
+        mid, half = ranges.mean(dim=1), (ranges[:, 1] - ranges[:, 0]) / 2
+        self.soft_low = mid - cfg.rewards.soft_joint_limit * half
+        self.soft_high = mid + cfg.rewards.soft_joint_limit * half
+        hips = torch.tensor([n in self.robot.abduction_joints for n in self.robot.joint_names], device=dev)
+        self.action_scale = cfg.actions.scale * torch.where(hips, cfg.actions.hip_factor, 1.0)
+        self.foot_signs = self._foot_signs().to(dev)
+        self.penalty_idx = torch.as_tensor(self.world.index.penalty_contact_idx, device=dev)
+        self.termination_idx = torch.as_tensor(self.world.index.termination_contact_idx, device=dev)
+        self.obs_scale = scale_vector(POLICY_TERMS, "scale", dev)
+        self.obs_noise = scale_vector(POLICY_TERMS, "noise", dev) * cfg.observations.noise_level
+        self.step_obs_dim = self.obs_scale.numel()
+        n = num_envs
+        z = lambda *shape: torch.zeros(*shape, device=dev)  # noqa: E731
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.command_w = z(n, 2)
+        self.gait_index = z(n)
+        self.integral_w = z(n, 2)
+        self.last_action = z(n, nj)
+        self.last_last_action = z(n, nj)
+        self.last_target = self.default_joint_pos.expand(n, nj).clone()
+        self.last_last_target = self.last_target.clone()
+        self.last_joint_vel = z(n, nj)
+        lag = cfg.observations.vision_lag_steps
+        self.ball_history_b = z(n, lag + 1, 6)  # lag 0 .. lag: ball position and velocity, body frame
+        self.ball_observed_b = z(n, 3)
+        self.history = z(n, cfg.observations.history_length, self.step_obs_dim)
+        self._history_spare = torch.zeros_like(self.history)
+        self.frame_rate = z(n)
+        self._term_names: list[str] | None = None
+        self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
+        self.episode_sums = z(n, len(R.RewardScales().items()) + 2)
+        self.extras: dict[str, object] = {}
+        self._latest: dict[str, torch.Tensor] = {}
+        self._dr_cache_version = -1
+        self._dr_cache = torch.zeros(0)
+        self.reset_all()
+
+    # ------------------------------------------------------------------ setup helpers
+    def _foot_signs(self) -> torch.Tensor:
+        """(feet, 2): (front +1 / rear -1, left +1 / right -1) from the default pose."""
+        model = self.world.model
+        data = mujoco.MjData(model)
+        data.qpos[self.world.index.joint_qpos] = self.robot.default_joint_pos_rad
+        mujoco.mj_kinematics(model, data)
+        base = data.xpos[self.world.index.base_body_id]
+        feet = np.array([data.site(s).xpos - base for s in self.robot.foot_sites])
+        return torch.tensor(np.sign(feet[:, :2]), dtype=torch.float32)
+
+    @property
+    def unwrapped(self) -> DribbleEnv:
+        return self
+
+    # ------------------------------------------------------------------ rsl-rl interface
+    def get_observations(self) -> TensorDict:
+        return self._observations(read_snapshot(self.world, self.device), add_to_history=False)
+
+    def reset_all(self) -> TensorDict:
+        ids = torch.arange(self.num_envs, device=self.device)
+        self.world.reset()
+        self._reset_buffers(ids, read_snapshot(self.world, self.device))
+        return self.get_observations()
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        cfg = self.cfg
+        actions = actions.to(self.device, torch.float32).clamp(-cfg.actions.clip, cfg.actions.clip)
+        applied = self.last_action if cfg.observations.action_lag_steps else actions
+        target = (self.default_joint_pos + self.action_scale * applied).clamp(self.joint_low, self.joint_high)
+        unstable_np = self.world.step(target.to("cpu", torch.float64))
+        self.episode_length_buf += 1
+        s = read_snapshot(self.world, self.device)
+        self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
+        feet_idx = foot_indices(self.gait_index, cfg.gait)
+        reward, _, guidance = self._reward(s, actions, target, feet_idx)
+        unstable = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
+        causes = {
+            "illegal_contact": T.illegal_contact(
+                s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
+            ),
+            "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
+            "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
+            "unstable": unstable,
+        }
+        failed = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable
+        time_out = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
+        causes["time_out"] = time_out
+        dones = failed | time_out
+        self.last_last_action.copy_(self.last_action)
+        self.last_action.copy_(actions)
+        self.last_last_target.copy_(self.last_target)
+        self.last_target.copy_(target)
+        self.last_joint_vel.copy_(s.joint_vel)
+        # episode sums of every term, the unshaped and the shaped reward: one (N, T + 2) add
+        self.episode_sums.add_(torch.cat([guidance["terms_and_unshaped"], reward[:, None]], dim=-1))
+        self._push_ball_history(s)
+        resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
+        if resample.any():
+            ids = resample.nonzero().squeeze(-1)
+            self.command_w[ids] = sample_commands(len(ids), cfg.commands, self.generator).to(self.device)
+        log = {
+            "Metrics/ball_vel_error_mps": (self.command_w - s.ball_vel_w[:, :2]).norm(dim=-1).mean(),
+            "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
+            "Metrics/shaping_factor": guidance["factor"].mean(),
+            "Metrics/unstable_resets_total": torch.tensor(float(self.world.unstable_resets)),
+        }
+        reset_ids = dones.nonzero().squeeze(-1)
+        if len(reset_ids):
+            log.update(self._episode_log(reset_ids, causes))
+            world_ids = reset_ids[~unstable[reset_ids]].cpu().numpy()  # the world reset unstable envs itself
+            self.world.reset(world_ids)
+            s.update_rows(reset_ids, read_snapshot(self.world, self.device, reset_ids))
+            self._reset_buffers(reset_ids, s)
+        obs = self._observations(s, add_to_history=True)
+        self.extras = {"time_outs": time_out, "log": log}
+        return obs, reward, dones, self.extras
+
+    # ------------------------------------------------------------------ rewards and guidance
+    def _reward(
+        self, s: Snapshot, actions: torch.Tensor, target: torch.Tensor, feet_idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        cfg, rc = self.cfg, self.cfg.rewards
+        desired = desired_contact_states(feet_idx, cfg.gait.kappa)
+        terms = {
+            "tracking_contacts_shaped_force": R.tracking_contacts_shaped_force(
+                s.foot_force, desired, rc.contact_force_sigma
+            ),
+            "tracking_contacts_shaped_vel": R.tracking_contacts_shaped_vel(s.foot_speed, desired, rc.contact_vel_sigma),
+            "dribbling_robot_ball_vel": R.dribbling_robot_ball_vel(
+                s.ball_pos_b, s.reference_pos_b, s.reference_vel_b, self.command_w
+            ),
+            "dribbling_robot_ball_pos": R.dribbling_robot_ball_pos(s.ball_pos_b, s.reference_pos_b),
+            "dribbling_ball_vel": R.dribbling_ball_vel(self.command_w, s.ball_vel_w, rc.ball_vel_sigma),
+            "dribbling_robot_ball_yaw": R.dribbling_robot_ball_yaw(s.ball_pos_w, s.base_pos_w, self.command_w, s.yaw),
+            "dribbling_ball_vel_norm": R.dribbling_ball_vel_norm(self.command_w, s.ball_vel_w),
+            "dribbling_ball_vel_angle": R.dribbling_ball_vel_angle(self.command_w, s.ball_vel_w),
+            "collision": R.collision(s.body_contact_force[:, self.penalty_idx], rc.collision_threshold_n),
+            "orientation": R.orientation(s.projected_gravity_b),
+            "lin_vel_z": R.lin_vel_z(s.base_lin_vel_b),
+            "torques": R.torques(s.joint_torque),
+            "dof_pos": R.dof_pos(s.joint_pos, self.default_joint_pos),
+            "dof_acc": R.dof_acc(s.joint_vel, self.last_joint_vel, self.dt_s),
+            "dof_vel": R.dof_vel(s.joint_vel),
+            "action_rate": R.action_rate(actions, self.last_action),
+            "action_smoothness_1": R.action_smoothness_1(target, self.last_target, self.last_action),
+            "action_smoothness_2": R.action_smoothness_2(
+                target, self.last_target, self.last_last_target, self.last_action
+            ),
+            "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
+        }
+        if self._term_names is None:
+            self._term_names = list(terms)
+            positive_w, negative_w = R.scale_vectors(self._term_names, rc.scales, self.dt_s)
+            self._term_weights = (positive_w.to(self.device), negative_w.to(self.device))
+        stacked = torch.stack(list(terms.values()), dim=-1)
+        reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma)
+        # dynamic supervision (training only; never an observation)
+        self.integral_w.copy_(
+            integrate_relative_velocity(self.integral_w, s.ball_vel_w[:, :2], s.base_lin_vel_w[:, :2], self.dt_s)
+        )
+        v_ref_w = reference_velocity(
+            cfg.guidance,
+            s.ball_pos_w[:, :2],
+            s.ball_vel_w[:, :2],
+            s.base_pos_w[:, :2],
+            s.base_lin_vel_w[:, :2],
+            self.integral_w,
+            self.command_w,
+        )
+        targets_yaw = raibert_foot_targets_yaw(
+            rotate_yaw_inverse(s.yaw, v_ref_w),
+            s.base_ang_vel_b[:, 2],
+            feet_idx,
+            self.foot_signs,
+            cfg.gait.frequency_hz,
+            cfg.gait.duration,
+            cfg.raibert,
+        )
+        vel_error = (s.base_lin_vel_w[:, :2] - v_ref_w).norm(dim=-1)
+        shaped, foot_error = shape(
+            cfg.shaping,
+            reward,
+            s.foot_xy_yaw,
+            targets_yaw,
+            s.foot_pos_w,
+            s.ball_pos_w,
+            cfg.world.ball.radius_m,
+            vel_error,
+            self.dt_s,
+        )
+        self._latest = {
+            "v_ref_w": v_ref_w,
+            "foot_targets_w": s.base_pos_w[:, None, :2] + rotate_yaw(s.yaw[:, None], targets_yaw),
+        }
+        guidance = {
+            "terms_and_unshaped": torch.cat([stacked, reward[:, None]], dim=-1),
+            "vel_error": vel_error,
+            "foot_error": foot_error,
+            "factor": shaping_factor(foot_error, self.dt_s, cfg.shaping),
+        }
+        return shaped, stacked, guidance
+
+    # ------------------------------------------------------------------ observations
+    def _push_ball_history(self, s: Snapshot) -> None:
+        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)
+        self.ball_history_b.copy_(torch.cat([current[:, None], self.ball_history_b[:, :-1]], dim=1))
+        # a new camera frame arrives with the env's frame rate; it shows the lagged ball
+        arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
+        lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
+        self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
+
+    def _step_observation(self, s: Snapshot) -> torch.Tensor:
+        """The 49-value step observation (unscaled order of POLICY_TERMS), scaled."""
+        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait))
+        raw = torch.cat(
+            [
+                s.projected_gravity_b,
+                s.joint_pos - self.default_joint_pos,
+                s.joint_vel,
+                self.last_action,
+                clock,
+                s.yaw[:, None],
+                self.ball_observed_b,
+                self.command_w,
+            ],
+            dim=-1,
+        )
+        return raw * self.obs_scale
+
+    def _dr_params(self) -> torch.Tensor:
+        """(N, 51) DR parameters, normalised (the drag physical); cached until they change."""
+        dr = self.world.randomizer
+        if self._dr_cache_version != dr.version:
+            array = dr.params.privileged(dr.cfg, dr.drag_range)
+            self._dr_cache = torch.from_numpy(array).to(self.device, torch.float32)
+            self._dr_cache_version = dr.version
+        return self._dr_cache
+
+    def _privileged(self, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+        return torch.cat(
+            [
+                s.base_lin_vel_b,
+                s.base_ang_vel_b,
+                s.base_height[:, None],
+                self.ball_history_b.reshape(self.num_envs, -1),
+                params,
+            ],
+            dim=-1,
+        )
+
+    def _estimator_targets(self, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+        body = [s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], s.ball_pos_b, s.ball_vel_b]
+        if self.cfg.observations.estimator_targets == "reduced":
+            return torch.cat(body, dim=-1)
+        drag = params[:, -1]
+        predicted = predicted_ball_positions(s.ball_pos_b, s.ball_vel_b, drag, self.dt_s)
+        return torch.cat([params, *body, predicted], dim=-1)
+
+    def _observations(self, s: Snapshot, add_to_history: bool) -> TensorDict:
+        clip = self.cfg.observations.clip
+        clean = self._step_observation(s)
+        noise = (2.0 * torch.rand(clean.shape, generator=self.generator).to(self.device) - 1.0) * self.obs_noise
+        noisy = (clean + noise).clamp(-clip, clip)
+        if add_to_history:  # ping-pong buffers: no allocation of the 25-step history per step
+            torch.cat([self.history[:, 1:], noisy[:, None]], dim=1, out=self._history_spare)
+            self.history, self._history_spare = self._history_spare, self.history
+        fresh = self.episode_length_buf == 0
+        if fresh.any():
+            self.history[fresh] = noisy[fresh, None].expand(-1, self.history.shape[1], -1)
+        params = self._dr_params()
+        critic = torch.cat([clean, self._privileged(s, params)], dim=-1).clamp(-clip, clip)
+        return TensorDict(
+            {
+                "policy": self.history.reshape(self.num_envs, -1),
+                "critic": critic,
+                "estimator": self._estimator_targets(s, params),
+            },
+            batch_size=[self.num_envs],
+            device=self.device,
+        )
+
+    # ------------------------------------------------------------------ resets
+    def _reset_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
+        n = len(ids)
+        self.episode_length_buf[ids] = 0
+        self.command_w[ids] = sample_commands(n, self.cfg.commands, self.generator).to(self.device)
+        self.gait_index[ids] = 0.0
+        self.integral_w[ids] = 0.0
+        self.last_action[ids] = 0.0
+        self.last_last_action[ids] = 0.0
+        self.last_target[ids] = self.default_joint_pos
+        self.last_last_target[ids] = self.default_joint_pos
+        self.last_joint_vel[ids] = 0.0
+        self.episode_sums[ids] = 0.0
+        rate = self.world.randomizer.params.camera_frame_rate[:, 0]
+        self.frame_rate.copy_(torch.from_numpy(rate))
+        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)[ids]
+        self.ball_history_b[ids] = current[:, None].expand(-1, self.ball_history_b.shape[1], -1)
+        self.ball_observed_b[ids] = ball_pos_in_body(current[:, :3])
+
+    def _episode_log(self, ids: torch.Tensor, causes: dict[str, torch.Tensor]) -> dict[str, float]:
+        seconds = (self.episode_length_buf[ids].float() * self.dt_s).clamp_min(self.dt_s)
+        names = [*(self._term_names or []), "unshaped_reward", "total_reward"]
+        means = (self.episode_sums[ids] / seconds[:, None]).mean(dim=0).tolist()
+        log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
+        log["Episode/length_s"] = float(seconds.mean())
+        counts = torch.stack([causes[name][ids] for name in TERMINATION_CAUSES], dim=-1).sum(dim=0).tolist()
+        log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(TERMINATION_CAUSES, counts, strict=True)})
+        return log
+
+    # ------------------------------------------------------------------ introspection
+    def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
+        """Named slices of every observation group (one step of ``policy``)."""
+        from dexdribbler.tasks.observations import layout
+
+        return {
+            "policy_step": [(n, sl) for n, sl, _ in layout(POLICY_TERMS)],
+            "critic": [(n, sl) for n, sl, _ in layout(critic_terms(self))],
+            "estimator": [(n, sl) for n, sl, _ in layout(estimator_terms(self))],
+        }
+
+    @property
+    def guidance_state(self) -> dict[str, torch.Tensor]:
+        """Reference velocity and Raibert foot targets (world frame) of the last step."""
+        return self._latest
+
+    def close(self) -> None:
+        self.world.close()

@@ -1,0 +1,65 @@
+"""Gait timing reference (walk-these-ways, Margolis & Agrawal 2022), used by the paper's
+observation (timing variables tau_t) and by the Raibert heuristic.
+
+A global gait index g in [0, 1) advances at the gait frequency. Each foot's index is g
+shifted by its phase offset; for the trot (phase 0.5) the diagonal pairs FR+RL and FL+RR
+move together. A foot is in stance for index in [0, duration). The four clock inputs are
+sin(2 pi f_i); the desired contact state is the stance indicator smoothed by a normal CDF of
+width kappa.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class GaitCfg:
+    """Gait timing.
+
+    Attributes:
+        frequency_hz: steps per second of each foot (paper / released: 3 Hz).
+        duration: stance fraction of the cycle (0.5).
+        phase: offset of the FL+RR pair against FR+RL (0.5: trot).
+        kappa: width of the contact-state smoothing.
+    """
+
+    frequency_hz: float = 3.0
+    duration: float = 0.5
+    phase: float = 0.5
+    kappa: float = 0.07
+
+
+def advance_gait_index(gait_index: torch.Tensor, dt_s: float, frequency_hz: float) -> torch.Tensor:
+    """g_{t+1} = (g_t + f dt) mod 1, (N,)."""
+    return torch.remainder(gait_index + dt_s * frequency_hz, 1.0)
+
+
+def foot_indices(gait_index: torch.Tensor, cfg: GaitCfg) -> torch.Tensor:
+    """Per-foot gait indices (N, 4) in [0, 1), foot order FR, FL, RR, RL.
+
+    The stance part [0, duration) and the swing part are each stretched to half a cycle.
+    """
+    g = gait_index[:, None]
+    offsets = torch.tensor([0.0, cfg.phase, cfg.phase, 0.0], dtype=g.dtype, device=g.device)
+    idx = torch.remainder(g + offsets, 1.0)
+    stance = idx < cfg.duration
+    return torch.where(stance, idx * (0.5 / cfg.duration), 0.5 + (idx - cfg.duration) * (0.5 / (1.0 - cfg.duration)))
+
+
+def clock_inputs(indices: torch.Tensor) -> torch.Tensor:
+    """sin(2 pi f_i), (N, 4)."""
+    return torch.sin(2.0 * math.pi * indices)
+
+
+def desired_contact_states(indices: torch.Tensor, kappa: float) -> torch.Tensor:
+    """Smoothed stance indicator (N, 4): ~1 for f in [0, 0.5), ~0 in [0.5, 1)."""
+
+    def cdf(x: torch.Tensor) -> torch.Tensor:
+        return 0.5 * (1.0 + torch.erf(x / (kappa * math.sqrt(2.0))))
+
+    f = torch.remainder(indices, 1.0)
+    return cdf(f) * (1.0 - cdf(f - 0.5)) + cdf(f - 1.0) * (1.0 - cdf(f - 1.5))

@@ -1,0 +1,92 @@
+"""Observation terms and the layouts of the three observation groups.
+
+Per-step policy observation (released code, 49 values, paper Sec. "State Definition"):
+projected gravity 3, joint position - default 12, joint velocity x 0.05 12, last action 12,
+gait clock 4, body yaw 1, ball position in the body frame 3 (z = 0), command 2. The policy
+sees the last 25 of them (1225 values). ``critic`` adds the privileged state; ``estimator``
+holds the estimator's regression targets. Every block is named, so that the layout can be
+printed (``dexdribbler describe``) and exported with a policy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class ObsTerm:
+    """One named block of an observation vector.
+
+    Attributes:
+        name: block name.
+        width: number of values.
+        scale: factor applied to the raw quantity.
+        noise: half-width of the uniform noise added after scaling (policy group only).
+        unit: unit of the raw quantity.
+    """
+
+    name: str
+    width: int
+    scale: float = 1.0
+    noise: float = 0.0
+    unit: str = "-"
+
+
+POLICY_TERMS = (
+    ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1"),
+    ObsTerm("joint_pos_rel", 12, 1.0, 0.01, "rad"),
+    ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s"),
+    ObsTerm("last_action", 12, 1.0, 0.0, "-"),
+    ObsTerm("gait_clock", 4, 1.0, 0.0, "-"),
+    ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad"),
+    ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m"),
+    ObsTerm("command_w", 2, 1.0, 0.0, "m/s"),
+)
+"""The 49-value step observation, in order (released code, notes section 3)."""
+
+
+def layout(terms: tuple[ObsTerm, ...]) -> list[tuple[str, slice, ObsTerm]]:
+    """(name, slice, term) for each block."""
+    out, start = [], 0
+    for term in terms:
+        out.append((term.name, slice(start, start + term.width), term))
+        start += term.width
+    return out
+
+
+def width(terms: tuple[ObsTerm, ...]) -> int:
+    return sum(t.width for t in terms)
+
+
+def scale_vector(terms: tuple[ObsTerm, ...], attr: str, device: torch.device | None = None) -> torch.Tensor:
+    """A (width,) tensor with each block's ``scale`` or ``noise`` repeated over its values."""
+    return torch.cat([torch.full((t.width,), float(getattr(t, attr))) for t in terms]).to(device)
+
+
+def ball_pos_in_body(ball_rel_b: torch.Tensor) -> torch.Tensor:
+    """Ball position in the body frame with z = 0 (what the perception stage delivers), (N, 3)."""
+    return torch.cat([ball_rel_b[:, :2], torch.zeros_like(ball_rel_b[:, 2:])], dim=-1)
+
+
+def predicted_ball_positions(
+    ball_pos_b: torch.Tensor, ball_vel_b: torch.Tensor, drag: torch.Tensor, dt_s: float, steps: int = 2
+) -> torch.Tensor:
+    """Ball positions k = 1..steps control steps ahead under a = -C_D v (paper Eq. 1), (N, 3 steps).
+
+    p(t + k dt) = p + v (1 - exp(-C_D k dt)) / C_D, which tends to p + v k dt as C_D -> 0.
+    """
+    out = []
+    for k in range(1, steps + 1):
+        horizon = k * dt_s
+        c = drag[:, None]
+        small = c.abs() < 1e-6
+        gain = torch.where(small, torch.full_like(c, horizon), -torch.expm1(-c * horizon) / torch.where(small, 1.0, c))
+        out.append(ball_pos_b + ball_vel_b * gain)
+    return torch.cat(out, dim=-1)
+
+
+def wrap_to_pi(angle: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi

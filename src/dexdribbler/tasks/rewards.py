@@ -1,0 +1,200 @@
+"""Reward terms (the DribbleBot set, Ji et al. 2023; kept by the paper, Sec. "Reward
+Design") and their combination.
+
+Each term is a small pure function over batched tensors returning (N,). The env multiplies
+each by its scale and the control period dt and combines them as the released code did:
+
+    r = r_pos * exp(r_neg / 0.02),   r_pos = sum of terms with scale > 0,
+                                     r_neg = sum of terms with scale < 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import torch
+
+from dexdribbler.tasks.observations import wrap_to_pi
+
+
+@dataclass(frozen=True)
+class RewardScales:
+    """Scale of every term (notes section 5; every scale is multiplied by dt)."""
+
+    tracking_contacts_shaped_force: float = 4.0
+    tracking_contacts_shaped_vel: float = 4.0
+    dribbling_robot_ball_vel: float = 0.5
+    dribbling_robot_ball_pos: float = 4.0
+    dribbling_ball_vel: float = 4.0
+    dribbling_robot_ball_yaw: float = 4.0
+    dribbling_ball_vel_norm: float = 4.0
+    dribbling_ball_vel_angle: float = 4.0
+    collision: float = -5.0
+    orientation: float = -5.0
+    lin_vel_z: float = -0.02
+    torques: float = -1e-4
+    dof_pos: float = -0.05
+    dof_acc: float = -2.5e-7
+    dof_vel: float = -1e-4
+    action_rate: float = -0.01
+    action_smoothness_1: float = -0.1
+    action_smoothness_2: float = -0.1
+    dof_pos_limits: float = -10.0
+
+    def items(self) -> list[tuple[str, float]]:
+        return [(f.name, getattr(self, f.name)) for f in fields(self)]
+
+
+@dataclass(frozen=True)
+class RewardCfg:
+    """Reward settings.
+
+    Attributes:
+        scales: per-term scales.
+        contact_force_sigma: sigma of tracking_contacts_shaped_force (N^2).
+        contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
+        ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
+        negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
+        collision_threshold_n: contact force above which a penalised body counts.
+        soft_joint_limit: fraction of each joint range inside which dof_pos_limits is 0.
+    """
+
+    scales: RewardScales = RewardScales()
+    contact_force_sigma: float = 100.0
+    contact_vel_sigma: float = 10.0
+    ball_vel_sigma: float = 0.25
+    negative_sigma: float = 0.02
+    collision_threshold_n: float = 0.1
+    soft_joint_limit: float = 0.9
+
+
+def tracking_contacts_shaped_force(
+    foot_force: torch.Tensor, desired_contact: torch.Tensor, sigma: float
+) -> torch.Tensor:
+    """-mean_i (1 - C_i) (1 - exp(-|F_i|^2 / sigma)): no force on swing feet. In [-1, 0]."""
+    return -((1.0 - desired_contact) * (1.0 - torch.exp(-foot_force.square() / sigma))).mean(dim=-1)
+
+
+def tracking_contacts_shaped_vel(foot_speed: torch.Tensor, desired_contact: torch.Tensor, sigma: float) -> torch.Tensor:
+    """-mean_i C_i (1 - exp(-|v_i|^2 / sigma)): no motion of stance feet. In [-1, 0]."""
+    return -(desired_contact * (1.0 - torch.exp(-foot_speed.square() / sigma))).mean(dim=-1)
+
+
+def dribbling_robot_ball_vel(
+    ball_pos_b: torch.Tensor, shoulder_pos_b: torch.Tensor, shoulder_vel_b: torch.Tensor, command_w: torch.Tensor
+) -> torch.Tensor:
+    """exp(-max(0, |c| - d . v_shoulder)^2): the FR shoulder approaches the ball at >= |c|."""
+    offset = ball_pos_b[:, :2] - shoulder_pos_b[:, :2]
+    direction = offset / offset.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    shortfall = command_w.norm(dim=-1) - (direction * shoulder_vel_b[:, :2]).sum(dim=-1)
+    return torch.exp(-shortfall.clamp_min(0.0).square())
+
+
+def dribbling_robot_ball_pos(ball_pos_b: torch.Tensor, shoulder_pos_b: torch.Tensor) -> torch.Tensor:
+    """exp(-4 |p_ball - p_FR_shoulder|^2), body frame."""
+    return torch.exp(-4.0 * (ball_pos_b - shoulder_pos_b).square().sum(dim=-1))
+
+
+def dribbling_ball_vel(command_w: torch.Tensor, ball_vel_w: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-|c - v_ball|^2 / (2 sigma)), world frame: the task reward."""
+    return torch.exp(-(command_w - ball_vel_w[:, :2]).square().sum(dim=-1) / (2.0 * sigma))
+
+
+def dribbling_robot_ball_yaw(
+    ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, command_w: torch.Tensor, yaw: torch.Tensor
+) -> torch.Tensor:
+    """exp(-2 (e_cmd + e_body)): the robot-ball direction agrees with the command direction
+    (e_cmd = |u_c| - d . u_c) and with the body heading (e_body = 1 - d . u_yaw)."""
+    offset = ball_pos_w[:, :2] - base_pos_w[:, :2]
+    direction = offset / offset.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    speed = command_w.norm(dim=-1, keepdim=True)
+    unit_command = command_w / speed.clamp_min(1e-6)
+    cmd_error = unit_command.norm(dim=-1) - (direction * unit_command).sum(dim=-1)
+    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)
+    body_error = 1.0 - (direction * heading).sum(dim=-1)
+    return torch.exp(-2.0 * (cmd_error + body_error))
+
+
+def dribbling_ball_vel_norm(command_w: torch.Tensor, ball_vel_w: torch.Tensor) -> torch.Tensor:
+    """exp(-2 (|c| - |v_ball|)^2)."""
+    return torch.exp(-2.0 * (command_w.norm(dim=-1) - ball_vel_w[:, :2].norm(dim=-1)).square())
+
+
+def dribbling_ball_vel_angle(command_w: torch.Tensor, ball_vel_w: torch.Tensor) -> torch.Tensor:
+    """1 - dtheta^2 / pi^2, dtheta the angle between c and v_ball (wrapped)."""
+    angle = torch.atan2(command_w[:, 1], command_w[:, 0]) - torch.atan2(ball_vel_w[:, 1], ball_vel_w[:, 0])
+    return 1.0 - wrap_to_pi(angle).square() / math.pi**2
+
+
+def collision(contact_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
+    """Number of penalised bodies in contact above the threshold."""
+    return (contact_force > threshold_n).float().sum(dim=-1)
+
+
+def orientation(projected_gravity_b: torch.Tensor) -> torch.Tensor:
+    """|g_xy|^2 in the body frame: 0 when upright."""
+    return projected_gravity_b[:, :2].square().sum(dim=-1)
+
+
+def lin_vel_z(base_lin_vel_b: torch.Tensor) -> torch.Tensor:
+    return base_lin_vel_b[:, 2].square()
+
+
+def torques(joint_torque: torch.Tensor) -> torch.Tensor:
+    return joint_torque.square().sum(dim=-1)
+
+
+def dof_pos(joint_pos: torch.Tensor, default_joint_pos: torch.Tensor) -> torch.Tensor:
+    return (joint_pos - default_joint_pos).square().sum(dim=-1)
+
+
+def dof_acc(joint_vel: torch.Tensor, last_joint_vel: torch.Tensor, dt_s: float) -> torch.Tensor:
+    return ((joint_vel - last_joint_vel) / dt_s).square().sum(dim=-1)
+
+
+def dof_vel(joint_vel: torch.Tensor) -> torch.Tensor:
+    return joint_vel.square().sum(dim=-1)
+
+
+def action_rate(action: torch.Tensor, last_action: torch.Tensor) -> torch.Tensor:
+    return (action - last_action).square().sum(dim=-1)
+
+
+def action_smoothness_1(target: torch.Tensor, last_target: torch.Tensor, last_action: torch.Tensor) -> torch.Tensor:
+    """sum (q*_t - q*_{t-1})^2, not on the first step after a reset (last action 0)."""
+    return ((target - last_target).square() * (last_action != 0)).sum(dim=-1)
+
+
+def action_smoothness_2(
+    target: torch.Tensor, last_target: torch.Tensor, last_last_target: torch.Tensor, last_action: torch.Tensor
+) -> torch.Tensor:
+    """sum (q*_t - 2 q*_{t-1} + q*_{t-2})^2, not right after a reset."""
+    return ((target - 2.0 * last_target + last_last_target).square() * (last_action != 0)).sum(dim=-1)
+
+
+def dof_pos_limits(joint_pos: torch.Tensor, soft_low: torch.Tensor, soft_high: torch.Tensor) -> torch.Tensor:
+    """sum of how far each joint is outside its soft limits (rad)."""
+    return ((soft_low - joint_pos).clamp_min(0.0) + (joint_pos - soft_high).clamp_min(0.0)).sum(dim=-1)
+
+
+def scale_vectors(names: list[str], scales: RewardScales, dt_s: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-term weights (scale x dt) of the positive and of the negative group, in ``names`` order."""
+    table = dict(scales.items())
+    weights = torch.tensor([table.get(n, 0.0) * dt_s for n in names])
+    return weights.clamp_min(0.0), weights.clamp_max(0.0)
+
+
+def combine_stacked(
+    stacked: torch.Tensor, positive_w: torch.Tensor, negative_w: torch.Tensor, negative_sigma: float
+) -> torch.Tensor:
+    """r = r_pos exp(r_neg / sigma) from stacked terms (N, T) and the group weights (T,)."""
+    return (stacked @ positive_w) * torch.exp((stacked @ negative_w) / negative_sigma)
+
+
+def combine(terms: dict[str, torch.Tensor], scales: RewardScales, dt_s: float, negative_sigma: float) -> torch.Tensor:
+    """r = r_pos exp(r_neg / sigma) with each term times scale and dt (released code)."""
+    names = list(terms)
+    positive_w, negative_w = scale_vectors(names, scales, dt_s)
+    stacked = torch.stack([terms[n] for n in names], dim=-1)
+    return combine_stacked(stacked, positive_w.to(stacked), negative_w.to(stacked), negative_sigma)

@@ -1,0 +1,131 @@
+"""One float32 snapshot of the world per step, in named frames.
+
+``_w`` world frame, ``_b`` body frame, ``_yaw`` yaw frame (world rotated by the heading,
+origin at the base). Reward, observation and guidance terms read these fields only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+
+from dexdribbler.sim.world import World, quat_rotate_inverse, yaw_from_quat
+
+
+@dataclass
+class Snapshot:
+    base_pos_w: torch.Tensor  # (N, 3)
+    base_quat_w: torch.Tensor  # (N, 4) w x y z
+    base_lin_vel_w: torch.Tensor  # (N, 3)
+    base_lin_vel_b: torch.Tensor  # (N, 3)
+    base_ang_vel_b: torch.Tensor  # (N, 3)
+    base_height: torch.Tensor  # (N,) above the terrain
+    yaw: torch.Tensor  # (N,)
+    projected_gravity_b: torch.Tensor  # (N, 3)
+    joint_pos: torch.Tensor  # (N, J)
+    joint_vel: torch.Tensor  # (N, J)
+    joint_torque: torch.Tensor  # (N, J)
+    ball_pos_w: torch.Tensor  # (N, 3)
+    ball_vel_w: torch.Tensor  # (N, 3)
+    ball_pos_b: torch.Tensor  # (N, 3) relative to the base
+    ball_vel_b: torch.Tensor  # (N, 3)
+    foot_pos_w: torch.Tensor  # (N, F, 3)
+    foot_xy_yaw: torch.Tensor  # (N, F, 2) relative to the base
+    foot_speed: torch.Tensor  # (N, F)
+    foot_force: torch.Tensor  # (N, F) contact force magnitude
+    reference_pos_b: torch.Tensor  # (N, 3) ball reference body origin, relative to the base
+    reference_vel_b: torch.Tensor  # (N, 3)
+    body_contact_force: torch.Tensor  # (N, contact bodies) max over the step's substeps
+
+    def update_rows(self, ids: torch.Tensor, rows: Snapshot) -> None:
+        """Replace the rows ``ids`` of every field by ``rows`` (a snapshot of those envs)."""
+        for f in fields(self):
+            getattr(self, f.name)[ids] = getattr(rows, f.name)
+
+
+def rotate_yaw_inverse(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
+    """World xy vectors into the yaw frame; vec_xy (N, ..., 2), yaw (N,)."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    while c.dim() < vec_xy.dim() - 1:
+        c, s = c[..., None], s[..., None]
+    x, y = vec_xy[..., 0], vec_xy[..., 1]
+    return torch.stack([c * x + s * y, -s * x + c * y], dim=-1)
+
+
+def rotate_yaw(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
+    """Yaw-frame xy vectors (N, 2) into the world frame."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    x, y = vec_xy[..., 0], vec_xy[..., 1]
+    return torch.stack([c * x - s * y, s * x + c * y], dim=-1)
+
+
+def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:
+    """Copy the world's state (of ``env_ids``, default all) into a float32 snapshot.
+
+    The backend's qpos, qvel and sensors are converted once each; every body-frame vector
+    is rotated by one batched product with the base rotation matrix.
+    """
+    idx, backend = world.index, world.backend
+    rows = slice(None) if env_ids is None else env_ids.cpu()
+    qpos = backend.qpos[rows].to(device=device, dtype=torch.float32)
+    qvel = backend.qvel[rows].to(device=device, dtype=torch.float32)
+    sensors = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
+    contact = backend.sensordata[rows][:, :, idx.body_contact].to(device=device, dtype=torch.float32)
+    n = qpos.shape[0]
+    offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
+    offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
+
+    def pos(t: torch.Tensor) -> torch.Tensor:
+        return t if offset_t is None else t + offset_t
+
+    quat = qpos[:, idx.base_qpos][:, 3:7]
+    base_pos = pos(qpos[:, idx.base_qpos][:, :3])
+    base_vel = qvel[:, idx.base_qvel][:, :3]
+    ball_pos = pos(qpos[:, idx.ball_qpos][:, :3])
+    ball_vel = qvel[:, idx.ball_qvel][:, :3]
+    foot_pos = sensors[:, idx.foot_pos].reshape(n, -1, 3)
+    if offset_t is not None:
+        foot_pos = foot_pos + offset_t[:, None, :]
+    gravity_w = torch.tensor(world.model.opt.gravity, dtype=torch.float32, device=device)
+    gravity_w = (gravity_w / gravity_w.norm()).expand(n, 3)
+    world_vectors = torch.stack(
+        [
+            base_vel,
+            gravity_w,
+            ball_pos - base_pos,
+            ball_vel,
+            pos(sensors[:, idx.reference_pos]) - base_pos,
+            sensors[:, idx.reference_vel],
+        ],
+        dim=1,
+    )
+    # v_b = R^T v_w for all six vectors in one quaternion rotation (faster than bmm on CPU)
+    body = quat_rotate_inverse(quat[:, None, :].expand(-1, world_vectors.shape[1], -1), world_vectors)
+    yaw = yaw_from_quat(quat)
+    ground = world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
+    return Snapshot(
+        base_pos_w=base_pos,
+        base_quat_w=quat,
+        base_lin_vel_w=base_vel,
+        base_lin_vel_b=body[:, 0],
+        base_ang_vel_b=qvel[:, idx.base_qvel][:, 3:6],
+        base_height=base_pos[:, 2] - ground,
+        yaw=yaw,
+        projected_gravity_b=body[:, 1],
+        joint_pos=qpos[:, idx.joint_qpos],
+        joint_vel=qvel[:, idx.joint_qvel],
+        joint_torque=sensors[:, idx.joint_torque],
+        ball_pos_w=ball_pos,
+        ball_vel_w=ball_vel,
+        ball_pos_b=body[:, 2],
+        ball_vel_b=body[:, 3],
+        foot_pos_w=foot_pos,
+        foot_xy_yaw=rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),
+        foot_speed=sensors[:, idx.foot_vel].reshape(n, -1, 3).norm(dim=-1),
+        foot_force=sensors[:, idx.foot_force].reshape(n, -1, 3).norm(dim=-1),
+        reference_pos_b=body[:, 4],
+        reference_vel_b=body[:, 5],
+        body_contact_force=contact.reshape(n, contact.shape[1], -1, 3).square().sum(dim=-1).amax(dim=1).sqrt(),
+    )

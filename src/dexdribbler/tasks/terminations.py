@@ -1,0 +1,44 @@
+"""Terminations (released code, notes section 6; the ball-speed check uses |v| on both signs).
+
+Each returns (N,) bool. A timeout is not a failure: the env reports it as ``time_outs`` so
+that PPO bootstraps the value there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class TerminationCfg:
+    """Termination thresholds.
+
+    Attributes:
+        contact_force_n: body, hip or thigh contact above this ends the episode.
+        max_ball_distance_m: horizontal robot-ball distance above this ends it.
+        max_ball_speed_mps: a world ball-velocity component above this (either sign) ends it.
+    """
+
+    contact_force_n: float = 1.0
+    max_ball_distance_m: float = 3.0
+    max_ball_speed_mps: float = 3.0
+
+
+def illegal_contact(contact_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
+    """Any termination body in contact above the threshold; contact_force (N, bodies)."""
+    return (contact_force > threshold_n).any(dim=-1)
+
+
+def ball_too_far(ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, max_distance_m: float) -> torch.Tensor:
+    return (ball_pos_w[:, :2] - base_pos_w[:, :2]).norm(dim=-1) > max_distance_m
+
+
+def ball_too_fast(ball_vel_w: torch.Tensor, max_speed_mps: float) -> torch.Tensor:
+    """|v_x| or |v_y| above the limit (the released code forgot the absolute value)."""
+    return (ball_vel_w[:, :2].abs() > max_speed_mps).any(dim=-1)
+
+
+def timeout(episode_length: torch.Tensor, max_episode_length: int) -> torch.Tensor:
+    return episode_length >= max_episode_length

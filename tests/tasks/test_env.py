@@ -1,0 +1,150 @@
+"""The dribbling env: interface, layouts, lags, terminations, logging, determinism."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from rsl_rl.env import VecEnv
+
+from dexdribbler.guidance.shaping import ShapingCfg
+from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.tasks.state import read_snapshot
+
+
+def make_env(num_envs: int = 4, **overrides: object) -> DribbleEnv:
+    cfg = DribbleEnvCfg(**overrides)  # type: ignore[arg-type]
+    return DribbleEnv(cfg, num_envs, seed=0, threads=1)
+
+
+def quiet_cfg(**obs: object) -> dict[str, object]:
+    rand = DomainRandCfg(enabled=False)
+    return {"world": WorldCfg(randomization=rand), "observations": ObservationCfg(**obs)}  # type: ignore[arg-type]
+
+
+def test_interface_and_layouts_match_the_tensors() -> None:
+    env = make_env()
+    assert isinstance(env, VecEnv)
+    obs = env.get_observations()
+    assert obs["policy"].shape == (4, 25 * 49)
+    assert obs["critic"].shape == (4, 49 + 76)
+    assert obs["estimator"].shape == (4, 70)
+    layout = env.observation_layout()
+    for group, key in (("critic", "critic"), ("estimator", "estimator")):
+        assert layout[group][-1][1].stop == obs[key].shape[1]
+    assert layout["policy_step"][-1][1].stop == 49
+    obs, reward, dones, extras = env.step(torch.zeros(4, 12))
+    assert reward.shape == (4,) and dones.shape == (4,) and extras["time_outs"].shape == (4,)
+    assert torch.isfinite(reward).all()
+    assert obs["policy"].abs().max() <= 5.0
+    reduced = make_env(observations=ObservationCfg(estimator_targets="reduced"))
+    assert reduced.get_observations()["estimator"].shape == (4, 13)
+
+
+def test_action_lag_of_one_step() -> None:
+    env = make_env(2, **quiet_cfg())
+    sent: list[torch.Tensor] = []
+    step = env.world.step
+    env.world.step = lambda targets: (sent.append(targets.clone()), step(targets))[1]  # type: ignore[method-assign]
+    env.step(torch.ones(2, 12))
+    env.step(torch.zeros(2, 12))
+    default = env.default_joint_pos.double()
+    torch.testing.assert_close(sent[0][0], default)  # the first action is not applied yet
+    expected = (default + env.action_scale.double()).clamp(env.joint_low.double(), env.joint_high.double())
+    torch.testing.assert_close(sent[1][0], expected)
+    assert env.action_scale[0].item() == pytest.approx(0.25) and env.action_scale[1].item() == 0.5
+
+
+def test_ball_observation_is_two_steps_old_and_follows_frame_arrivals() -> None:
+    env = make_env(2, **quiet_cfg(noise_level=0.0))
+    env.world.randomizer.params.camera_frame_rate[:] = [[1.0], [0.0]]
+    env.frame_rate.copy_(torch.tensor([1.0, 0.0]))
+    ball = slice(44, 47)  # ball_pos_b in the step observation
+    initial = env.get_observations()["critic"][1, ball].clone()
+    truth = []
+    for _ in range(6):
+        truth.append(read_snapshot(env.world, env.device).ball_pos_b.clone())
+        obs, *_ = env.step(torch.zeros(2, 12))
+    true_now = read_snapshot(env.world, env.device).ball_pos_b
+    truth.append(true_now)
+    seen = obs["critic"][0, ball]
+    torch.testing.assert_close(seen[:2], truth[-3][0, :2], atol=1e-5, rtol=0)  # 2 steps old
+    assert seen[2].item() == 0.0
+    torch.testing.assert_close(obs["critic"][1, ball], initial)  # no frame ever arrived
+
+
+def test_timeout_is_not_a_failure() -> None:
+    env = make_env(2, episode_length_s=0.2, **quiet_cfg())
+    for i in range(10):
+        _, _, dones, extras = env.step(torch.zeros(2, 12))
+        if i < 9:
+            assert not dones.any()
+    assert dones.all() and extras["time_outs"].all()
+    assert extras["log"]["Episode_Termination/time_out"] == 2.0
+    assert "Episode_Reward/dribbling_ball_vel" in extras["log"]
+    assert "Episode_Reward/total_reward" in extras["log"]
+    assert (env.episode_length_buf == 0).all()
+
+
+def test_ball_too_far_terminates_and_resets_the_guidance_integral() -> None:
+    env = make_env(2, **quiet_cfg())
+    for _ in range(3):
+        env.step(torch.zeros(2, 12))
+    assert env.integral_w.abs().sum() > 0
+    qpos = env.world.backend.qpos.clone()
+    qpos[1, env.world.index.ball_qpos.start] += 5.0
+    env.world.backend.set_state(torch.arange(2), qpos, env.world.backend.qvel.clone(),
+                                time=env.world.backend.sim_time.clone())  # fmt: skip
+    _, _, dones, extras = env.step(torch.zeros(2, 12))
+    assert dones.tolist() == [False, True] and not extras["time_outs"].any()
+    assert extras["log"]["Episode_Termination/ball_too_far"] == 1.0
+    assert env.integral_w[1].abs().sum() == 0 and env.integral_w[0].abs().sum() > 0
+
+
+def test_unstable_env_is_done_and_counted() -> None:
+    env = make_env(2, **quiet_cfg())
+    qvel = env.world.backend.qvel.clone()
+    qvel[0, 0] = float("nan")
+    env.world.backend.set_state(torch.arange(2), env.world.backend.qpos.clone(), qvel)
+    obs, _, dones, extras = env.step(torch.zeros(2, 12))
+    assert dones[0] and not extras["time_outs"][0]
+    assert extras["log"]["Episode_Termination/unstable"] == 1.0
+    assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
+
+
+def test_shaping_off_returns_the_unshaped_reward() -> None:
+    env = make_env(3, shaping=ShapingCfg(mode="off"))
+    for _ in range(3):
+        env.step(0.3 * torch.randn(3, 12))
+    unshaped = env.episode_sums[:, -2]
+    torch.testing.assert_close(env.episode_sums[:, -1], unshaped)
+    shaped_env = make_env(3)
+    for _ in range(3):
+        shaped_env.step(0.3 * torch.randn(3, 12))
+    assert not torch.allclose(shaped_env.episode_sums[:, -1], shaped_env.episode_sums[:, -2])
+
+
+def test_same_seed_same_rollout() -> None:
+    def run() -> list[np.ndarray]:
+        env = make_env(3)
+        gen = torch.Generator().manual_seed(1)
+        out = []
+        for _ in range(5):
+            obs, reward, *_ = env.step(torch.randn(3, 12, generator=gen))
+            out += [obs["policy"].numpy().copy(), reward.numpy().copy()]
+        return out
+
+    for a, b in zip(run(), run(), strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_config_errors_name_the_value() -> None:
+    with pytest.raises(ValueError, match="action_lag_steps must be 0 or 1, got 3"):
+        ObservationCfg(action_lag_steps=3)
+    with pytest.raises(ValueError, match="episode_length_s must be > 0"):
+        dataclasses.replace(DribbleEnvCfg(), episode_length_s=0.0)

@@ -1,0 +1,100 @@
+"""Gait clock, commands, reward and termination terms on hand-computed cases."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from dexdribbler.tasks import rewards as R
+from dexdribbler.tasks import terminations as T
+from dexdribbler.tasks.commands import CommandCfg, sample_commands
+from dexdribbler.tasks.gait import GaitCfg, advance_gait_index, clock_inputs, desired_contact_states, foot_indices
+from dexdribbler.tasks.observations import POLICY_TERMS, predicted_ball_positions, width
+
+
+def test_trot_pairs_diagonal_feet() -> None:
+    idx = foot_indices(torch.tensor([0.1]), GaitCfg())
+    fr, fl, rr, rl = idx[0].tolist()
+    assert fr == pytest.approx(rl) and fl == pytest.approx(rr)
+    assert fl == pytest.approx((fr + 0.5) % 1.0)
+    contact = desired_contact_states(idx, 0.07)[0]
+    assert contact[0] > 0.9 and contact[1] < 0.1  # FR in stance, FL in swing
+    assert advance_gait_index(torch.tensor([0.95]), 0.02, 3.0).item() == pytest.approx(0.01)
+    torch.testing.assert_close(clock_inputs(torch.tensor([[0.25, 0.0]])), torch.tensor([[1.0, 0.0]]))
+
+
+def test_commands_range_and_dead_zone() -> None:
+    gen = torch.Generator().manual_seed(0)
+    c = sample_commands(20000, CommandCfg(), gen)
+    assert c.abs().max() <= 1.5
+    speed = c.norm(dim=-1)
+    assert ((speed == 0) | (speed >= 0.2)).all()
+    assert (speed == 0).float().mean() == pytest.approx(math.pi * 0.2**2 / 9, abs=0.005)
+    with pytest.raises(ValueError, match="resample_interval_s"):
+        CommandCfg(resample_interval_s=0)
+
+
+def test_policy_observation_is_49_values() -> None:
+    assert width(POLICY_TERMS) == 49
+    assert POLICY_TERMS[0].name == "projected_gravity_b"
+    assert next(t for t in POLICY_TERMS if t.name == "joint_vel").scale == 0.05
+
+
+def test_predicted_ball_positions_follow_the_drag_model() -> None:
+    p, v = torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([[1.0, 0.0, 0.0]])
+    out = predicted_ball_positions(p, v, torch.tensor([0.5]), 0.02)
+    assert out[0, 0].item() == pytest.approx(1 + (1 - math.exp(-0.01)) / 0.5)
+    assert out[0, 3].item() == pytest.approx(1 + (1 - math.exp(-0.02)) / 0.5)
+    zero = predicted_ball_positions(p, v, torch.tensor([0.0]), 0.02)
+    assert zero[0, 3].item() == pytest.approx(1.04)
+
+
+def test_task_reward_terms() -> None:
+    c = torch.tensor([[1.0, 0.0]])
+    assert R.dribbling_ball_vel(c, torch.tensor([[1.0, 0.0, 0.0]]), 0.25).item() == 1.0
+    assert R.dribbling_ball_vel(c, torch.tensor([[0.5, 0.0, 0.0]]), 0.25).item() == pytest.approx(math.exp(-0.5))
+    assert R.dribbling_ball_vel_angle(c, torch.tensor([[0.0, 1.0, 0.0]])).item() == pytest.approx(0.75)
+    assert R.dribbling_ball_vel_norm(c, torch.tensor([[0.0, 0.5, 0.0]])).item() == pytest.approx(math.exp(-0.5))
+    ball_b, shoulder_b = torch.tensor([[0.5, 0.0, 0.0]]), torch.tensor([[0.2, 0.0, 0.0]])
+    assert R.dribbling_robot_ball_pos(ball_b, shoulder_b).item() == pytest.approx(math.exp(-4 * 0.09))
+    # shoulder moving at the command speed towards the ball: full reward; standing: exp(-1)
+    assert R.dribbling_robot_ball_vel(ball_b, shoulder_b, torch.tensor([[1.0, 0, 0]]), c).item() == 1.0
+    assert R.dribbling_robot_ball_vel(ball_b, shoulder_b, torch.zeros(1, 3), c).item() == pytest.approx(math.exp(-1))
+    # ball ahead of the robot, robot facing it, command along it: yaw reward 1
+    yaw_r = R.dribbling_robot_ball_yaw(torch.tensor([[1.0, 0, 0]]), torch.zeros(1, 3), c, torch.tensor([0.0]))
+    assert yaw_r.item() == pytest.approx(1.0)
+
+
+def test_gait_and_penalty_terms() -> None:
+    desired = torch.tensor([[1.0, 0.0, 1.0, 0.0]])
+    forces = torch.tensor([[50.0, 0.0, 50.0, 0.0]])
+    assert R.tracking_contacts_shaped_force(forces, desired, 100.0).item() == 0.0
+    swing_loaded = R.tracking_contacts_shaped_force(torch.tensor([[0.0, 10.0, 0.0, 0.0]]), desired, 100.0)
+    assert swing_loaded.item() == pytest.approx(-(1 - math.exp(-1)) / 4)
+    speeds = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    assert R.tracking_contacts_shaped_vel(speeds, desired, 10.0).item() == pytest.approx(-(1 - math.exp(-0.1)) / 4)
+    assert R.orientation(torch.tensor([[0.1, 0.2, -0.97]])).item() == pytest.approx(0.05)
+    assert R.collision(torch.tensor([[0.05, 0.2, 3.0]]), 0.1).item() == 2.0
+    q = torch.tensor([[0.0, 1.0]])
+    assert R.dof_pos_limits(q, torch.tensor([0.1, -1.0]), torch.tensor([1.0, 0.8])).item() == pytest.approx(0.3)
+    a, last = torch.tensor([[1.0, 2.0]]), torch.tensor([[0.0, 0.0]])
+    assert R.action_rate(a, last).item() == 5.0
+    assert R.action_smoothness_1(a, last, last).item() == 0.0  # right after a reset
+    assert R.action_smoothness_2(a, last, last, torch.ones(1, 2)).item() == 5.0
+
+
+def test_combine_is_positive_times_exp_negative() -> None:
+    scales = R.RewardScales()
+    terms = {"dribbling_ball_vel": torch.tensor([1.0]), "orientation": torch.tensor([0.1])}
+    r = R.combine(terms, scales, 0.02, 0.02)
+    assert r.item() == pytest.approx(4.0 * 0.02 * math.exp(-5.0 * 0.02 * 0.1 / 0.02))
+
+
+def test_terminations() -> None:
+    assert T.illegal_contact(torch.tensor([[0.5, 2.0], [0.1, 0.2]]), 1.0).tolist() == [True, False]
+    base = torch.zeros(2, 3)
+    assert T.ball_too_far(torch.tensor([[3.1, 0, 0], [2.0, 2.0, 0]]), base, 3.0).tolist() == [True, False]
+    assert T.ball_too_fast(torch.tensor([[-3.5, 0, 0], [2.9, -2.9, 0]]), 3.0).tolist() == [True, False]
+    assert T.timeout(torch.tensor([1999, 2000]), 2000).tolist() == [False, True]

@@ -1,0 +1,44 @@
+"""play: a headless MP4 of a scripted policy; scripted policies."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import imageio.v2 as imageio
+import pytest
+import torch
+
+from dexdribbler.play import PlayCfg, run_play
+from dexdribbler.policies import scripted_policy
+from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.tasks.env import DribbleEnv
+
+
+def test_headless_video_has_one_frame_per_control_step(tmp_path: Path) -> None:
+    out = tmp_path / "zero.mp4"
+    assert run_play(PlayCfg(policy="zero", seconds=0.2, video=str(out), width=96, height=64)) == out
+    reader = imageio.get_reader(out)
+    frames = [frame for frame in reader]
+    assert len(frames) == 10 and frames[0].shape == (64, 96, 3)
+    assert frames[-1].std() > 5  # a rendered scene, not a blank image
+    assert not list(tmp_path.glob(".*tmp*"))  # the temporary file was renamed
+
+
+def test_play_rejects_bad_input(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="--seconds must be > 0"):
+        run_play(PlayCfg(seconds=0, video=str(tmp_path / "x.mp4")))
+    with pytest.raises(ValueError, match="--command takes two values"):
+        run_play(PlayCfg(command=(1.0,), video=str(tmp_path / "x.mp4")))
+
+
+def test_scripted_policies() -> None:
+    env = DribbleEnv(DribbleEnvCfg(), 3, threads=1)
+    obs = env.get_observations()
+    assert torch.equal(scripted_policy("zero", env)(obs), torch.zeros(3, 12))
+    stand = scripted_policy("stand", env)(obs)
+    calibration = torch.as_tensor(env.world.randomizer.params.joint_calibration_rad, dtype=torch.float32)
+    torch.testing.assert_close(stand * env.action_scale, -calibration)
+    random = scripted_policy("random", env, seed=1)(obs)
+    assert random.abs().max() <= 1.0 and random.std() > 0.3
+    with pytest.raises(ValueError, match="unknown scripted policy 'dance'"):
+        scripted_policy("dance", env)
