@@ -25,14 +25,23 @@ class Command:
 
 def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.sim import BenchSimCfg
+    from dexdribbler.bench.train import BenchTrainCfg
+    from dexdribbler.bench.train import main as bench_train
     from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
+    from dexdribbler.learning.config import TrainCfg
+    from dexdribbler.learning.export import ExportCfg
+    from dexdribbler.learning.export import main as export
+    from dexdribbler.learning.runner import main as train
     from dexdribbler.play import PlayCfg
     from dexdribbler.play import main as play
 
     return {
+        ("train",): Command(TrainCfg, train, "train a method preset (PPO + context estimator) with checkpoints"),
+        ("export",): Command(ExportCfg, export, "checkpoint -> one ONNX graph (history -> joint targets) + metadata"),
         ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
+        ("bench", "train"): Command(BenchTrainCfg, bench_train, "end-to-end training throughput with its breakdown"),
         ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
         ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),
     }

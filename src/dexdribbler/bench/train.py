@@ -1,0 +1,96 @@
+"""``dexdribbler bench train``: end-to-end training throughput, broken down.
+
+Runs a few PPO iterations of the chosen preset and reports env steps per second including
+learning, and where the time goes: physics (the world's batched MuJoCo step), env logic
+(observations, rewards, guidance, resets: the rest of ``env.step``), inference (actor and
+critic forward passes during the rollout) and update (PPO + estimator epochs).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+
+from dexdribbler.learning.config import PPOCfg, TrainCfg, cpu_ppo
+
+
+@dataclass
+class BenchTrainCfg:
+    """Options of ``dexdribbler bench train``.
+
+    Attributes:
+        method: preset.
+        num_envs: parallel envs.
+        iterations: measured iterations (after one warm-up iteration).
+        threads: physics threads (default: all cores).
+        device: network device.
+        backend: physics backend.
+        ppo: PPO settings (default: the CPU profile).
+        json: print one JSON object.
+    """
+
+    method: str = "dexdribbler"
+    num_envs: int = 1024
+    iterations: int = 3
+    threads: int | None = None
+    device: str = "cpu"
+    backend: str = "cpu"
+    ppo: PPOCfg = field(default_factory=cpu_ppo)
+    json: bool = False
+
+
+def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
+    from dexdribbler.learning.runner import Trainer
+
+    if cfg.iterations < 1:
+        raise ValueError(f"--iterations must be >= 1, got {cfg.iterations}")
+    with tempfile.TemporaryDirectory() as tmp:
+        train = TrainCfg(
+            method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1, threads=cfg.threads,
+            device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo, save_interval=10**6,
+        )  # fmt: skip
+        trainer = Trainer(train, quiet=True)
+        physics = {"s": 0.0}
+        world_step = trainer.env.world.step
+
+        def timed_step(targets):  # noqa: ANN001, ANN202
+            start = time.perf_counter()
+            out = world_step(targets)
+            physics["s"] += time.perf_counter() - start
+            return out
+
+        trainer.env.world.step = timed_step  # type: ignore[method-assign]
+        trainer.cfg.iterations = 1
+        trainer.learn()  # warm-up
+        physics["s"] = 0.0
+        trainer.cfg.iterations = cfg.iterations + 1
+        start = time.perf_counter()
+        rows = trainer.learn()[1:]
+        wall = time.perf_counter() - start
+        trainer.close()
+    steps = cfg.iterations * cfg.num_envs * cfg.ppo.num_steps_per_env
+    env_s = sum(r["env_s"] for r in rows)
+    return {
+        "env_steps_per_s": steps / wall,
+        "seconds_per_iteration": wall / cfg.iterations,
+        "breakdown_s_per_iteration": {
+            "physics": physics["s"] / cfg.iterations,
+            "env_logic": (env_s - physics["s"]) / cfg.iterations,
+            "inference": sum(r["inference_s"] for r in rows) / cfg.iterations,
+            "update": sum(r["update_s"] for r in rows) / cfg.iterations,
+        },
+        "settings": asdict(cfg),
+    }
+
+
+def main(cfg: BenchTrainCfg) -> dict[str, object]:
+    result = run_bench_train(cfg)
+    if cfg.json:
+        print(json.dumps(result))
+    else:
+        b = result["breakdown_s_per_iteration"]
+        print(f"{result['env_steps_per_s']:.0f} env steps/s end to end; per iteration (s): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in b.items()))  # type: ignore[union-attr]  # fmt: skip
+    return result

@@ -1,0 +1,97 @@
+"""Checkpoints: written atomically, validated on load, with everything a resume needs.
+
+A checkpoint holds the actor (with estimator and normalisers), the critic, the optimiser
+(with the adaptive learning rate), the iteration, the RNG states of torch, numpy (the
+world) and the env's torch generator, the training config and the observation layout. A
+file that is not a dexdribbler checkpoint, is truncated, or was trained for another method
+or observation layout gets a clear error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from dexdribbler.utils.atomic import atomic_path
+
+FORMAT = "dexdribbler-checkpoint-1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used, with the reason."""
+
+
+def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then an atomic rename."""
+    with atomic_path(path) as tmp:
+        torch.save({"format": FORMAT, **state}, tmp)
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load and check the format; raises :class:`CheckpointError` with the reason."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupted or not a torch file: {err}") from err
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a dexdribbler checkpoint (format {FORMAT!r})")
+    return state
+
+
+def check_compatible(state: dict[str, Any], method: str, layout: dict[str, list], path: str | Path) -> None:
+    """The checkpoint must be of the same method and observation layout as the env."""
+    if state["train_cfg"]["method"] != method:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was trained with method {state['train_cfg']['method']!r}, not {method!r}"
+        )
+    saved = {k: [(n, (s.start, s.stop)) for n, s in v] for k, v in state["layout"].items()}
+    now = {k: [(n, (s.start, s.stop)) for n, s in v] for k, v in layout.items()}
+    if saved != now:
+        raise CheckpointError(f"checkpoint {str(path)!r} has another observation layout than this env")
+
+
+def config_dict(cfg: object) -> dict[str, Any]:
+    """A dataclass config as plain data (for checkpoints and summaries)."""
+    return dataclasses.asdict(cfg)  # type: ignore[call-overload]
+
+
+def train_cfg_from_state(state: dict[str, Any], **overrides: Any):  # noqa: ANN201 - TrainCfg
+    """The TrainCfg a checkpoint was trained with, with ``overrides`` applied."""
+    from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg
+
+    tc = dict(state["train_cfg"])
+    model = ModelCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in tc["model"].items()})
+    return TrainCfg(**{**tc, "model": model, "ppo": PPOCfg(**tc["ppo"]), "resume": None, **overrides})
+
+
+def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):  # noqa: ANN201
+    """The checkpoint's actor (with estimator and normalisers), built for ``env``, in eval mode."""
+    from dexdribbler.learning.runner import build_algorithm
+
+    cfg = train_cfg_from_state(state, num_envs=env.num_envs, device=device)
+    check_compatible(state, cfg.method, env.observation_layout(), path)
+    actor = build_algorithm(env, cfg, multi_gpu=None).actor
+    try:
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} does not fit these networks: {err}") from err
+    return actor.eval()
+
+
+def load_policy(path: str | Path, env: Any, device: str = "cpu"):  # noqa: ANN201 - returns a Policy
+    """A deterministic policy from a checkpoint, for play and evaluation."""
+    actor = restore_actor(load_checkpoint(path), env, path, device)
+
+    def policy(obs: Any) -> torch.Tensor:
+        with torch.inference_mode():
+            return actor(obs.to(device))
+
+    return policy

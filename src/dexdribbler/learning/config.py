@@ -1,0 +1,164 @@
+"""Training configuration and the three method presets (paper Sec. "Experiments").
+
+- ``dexdribbler``: guidance shaping on (released form, see docs/task.md), full estimator
+  targets.
+- ``dribblebot_plus``: no guidance, full estimator targets ("DribbleBot+: we extend
+  DribbleBot's context estimator to output all estimate-able random parameters").
+- ``dribblebot``: no guidance, the reduced estimator targets (body velocities, height, ball
+  position and velocity).
+
+Networks, seeds, DR ranges and budget are identical across presets (paper: "same actor and
+critic network architecture, same domain randomization range and fixed the initial random
+seeds"); only the two switches above differ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal
+
+from dexdribbler.guidance.shaping import ShapingCfg
+from dexdribbler.sim.terrains import TerrainCfg
+from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+
+Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
+METHODS: tuple[str, ...] = ("dexdribbler", "dribblebot_plus", "dribblebot")
+
+
+@dataclass(frozen=True)
+class ModelCfg:
+    """Networks (paper: actor and critic [512, 256, 128], estimator [512, 256], ELU).
+
+    Attributes:
+        actor_hidden_dims: actor MLP.
+        critic_hidden_dims: critic MLP (privileged state).
+        estimator_hidden_dims: context estimator MLP (25-step history).
+        activation: activation of every network.
+        actor_input: ``history`` (paper pi(O_t, z_t)) or ``current`` (released code).
+        detach_estimate: z_t enters the actor detached (paper; the released code did not).
+        init_noise_std: initial action standard deviation.
+        obs_normalization: running mean/std normalisation of inputs and estimator targets.
+    """
+
+    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    estimator_hidden_dims: tuple[int, ...] = (512, 256)
+    activation: str = "elu"
+    actor_input: Literal["history", "current"] = "history"
+    detach_estimate: bool = True
+    init_noise_std: float = 1.0
+    obs_normalization: bool = True
+
+
+@dataclass(frozen=True)
+class PPOCfg:
+    """PPO hyper-parameters (released code unless noted; every value a field).
+
+    Attributes:
+        num_steps_per_env: rollout length per iteration (24).
+        num_learning_epochs: passes over each rollout (released: 5).
+        num_mini_batches: mini-batches per epoch (released: 6 of 32000 samples).
+        learning_rate: initial Adam step (3e-4), adapted to ``desired_kl``.
+        schedule: ``adaptive`` or ``fixed``.
+        desired_kl: KL target of the adaptive schedule (0.008).
+        gamma: discount (0.99).
+        lam: GAE lambda (0.95).
+        clip_param: surrogate and value clipping (0.2).
+        value_loss_coef: value-loss weight.
+        entropy_coef: entropy bonus (DribbleBot: 0.01).
+        max_grad_norm: gradient clipping (1.0).
+        use_clipped_value_loss: clip the value loss (released: yes).
+        estimator_loss_coef: weight of the estimator MSE in the same gradient step.
+    """
+
+    num_steps_per_env: int = 24
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 6
+    learning_rate: float = 3e-4
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    desired_kl: float = 0.008
+    gamma: float = 0.99
+    lam: float = 0.95
+    clip_param: float = 0.2
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 1.0
+    use_clipped_value_loss: bool = True
+    estimator_loss_coef: float = 1.0
+
+
+def cpu_ppo() -> PPOCfg:
+    """The measured CPU default: one pass over each rollout in 4 mini-batches.
+
+    On 2 cores the network update, not the physics, dominates an iteration; one epoch keeps
+    training above 5k env steps/s end to end (docs/learning.md has the measurements). The
+    released values stay the ``PPOCfg`` defaults (``--ppo.num-learning-epochs 5
+    --ppo.num-mini-batches 6``), and on a GPU they are what to use.
+    """
+    return PPOCfg(num_learning_epochs=1, num_mini_batches=4)
+
+
+@dataclass
+class TrainCfg:
+    """``dexdribbler train``.
+
+    Attributes:
+        method: dexdribbler, dribblebot_plus or dribblebot.
+        num_envs: parallel envs.
+        iterations: PPO iterations (each ``num_steps_per_env`` x ``num_envs`` env steps).
+        seed: seed of envs, networks and sampling.
+        device: torch device of the networks (cpu or cuda).
+        backend: physics backend.
+        threads: physics threads (default: all cores).
+        terrain: training terrain.
+        resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG).
+        log_dir: runs are written to ``log_dir/run_name``.
+        run_name: default: ``<method>_seed<seed>``.
+        save_interval: checkpoint every this many iterations.
+        keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
+        model: networks.
+        ppo: PPO hyper-parameters (default: the measured CPU profile, ``cpu_ppo``).
+    """
+
+    method: Method = "dexdribbler"
+    num_envs: int = 1024
+    iterations: int = 200
+    seed: int = 0
+    device: str = "cpu"
+    backend: str = "cpu"
+    threads: int | None = None
+    terrain: str = "flat"
+    resume: str | None = None
+    log_dir: str = "runs"
+    run_name: str | None = None
+    save_interval: int = 25
+    keep_last: int = 3
+    model: ModelCfg = field(default_factory=ModelCfg)
+    ppo: PPOCfg = field(default_factory=cpu_ppo)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
+        for name in ("num_envs", "iterations", "save_interval", "keep_last"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ValueError(f"--device must be cpu, cuda or cuda:N, got {self.device!r}")
+
+    @property
+    def name(self) -> str:
+        return self.run_name or f"{self.method}_seed{self.seed}"
+
+
+def env_cfg_for(method: str, terrain: str = "flat", base: DribbleEnvCfg | None = None) -> DribbleEnvCfg:
+    """The dribbling task of one method preset (everything else identical)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
+    shaping = ShapingCfg(mode="released") if method == "dexdribbler" else ShapingCfg(mode="off")
+    targets = "reduced" if method == "dribblebot" else "full"
+    observations = dataclasses.replace(base.observations, estimator_targets=targets)
+    assert isinstance(observations, ObservationCfg)
+    return dataclasses.replace(base, shaping=shaping, observations=observations)

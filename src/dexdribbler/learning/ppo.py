@@ -1,0 +1,103 @@
+"""PPO with the estimator loss in the same gradient step (paper: "the parameter sets can be
+jointly optimized within one gradient descent step").
+
+rsl-rl-lib's PPO, extended: :meth:`EstimatorPPO.update` is rsl-rl's clipped-surrogate /
+clipped-value / entropy update for feed-forward models, plus ``estimator_loss_coef`` times
+the estimator's MSE on normalised targets; the loss of each target group is returned for
+logging. Everything else (storage, GAE, adaptive learning rate, multi-process gradient
+averaging, checkpoint state) is rsl-rl's.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import torch
+from rsl_rl.algorithms import PPO
+from torch import nn
+
+from dexdribbler.learning.models import EstimatorActor
+
+
+class EstimatorPPO(PPO):
+    """PPO + estimator MSE (see module docstring)."""
+
+    actor: EstimatorActor
+
+    def __init__(self, *args: object, estimator_loss_coef: float = 1.0, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.estimator_loss_coef = estimator_loss_coef
+        self.estimator_slices: dict[str, slice] = {}
+
+    def _adapt_learning_rate(self, kl_mean: torch.Tensor) -> None:
+        if self.is_multi_gpu:
+            torch.distributed.all_reduce(kl_mean, op=torch.distributed.ReduceOp.SUM)
+            kl_mean /= self.gpu_world_size
+        if self.gpu_global_rank == 0:
+            if kl_mean > self.desired_kl * 2.0:
+                self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+            elif 0.0 < kl_mean < self.desired_kl / 2.0:
+                self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+        if self.is_multi_gpu:
+            lr = torch.tensor(self.learning_rate, device=self.device)
+            torch.distributed.broadcast(lr, src=0)
+            self.learning_rate = lr.item()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    def update(self) -> dict[str, float]:  # noqa: PLR0915 - one loop, as in rsl-rl
+        if self.actor.is_recurrent or self.critic.is_recurrent:
+            raise ValueError("EstimatorPPO supports feed-forward models only")
+        sums: dict[str, float] = defaultdict(float)
+        updates = 0
+        for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
+            if self.normalize_advantage_per_mini_batch:
+                with torch.no_grad():
+                    batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+            self.actor(batch.observations, stochastic_output=True)
+            log_prob = self.actor.get_output_log_prob(batch.actions)  # type: ignore[arg-type]
+            values = self.critic(batch.observations)
+            params = self.actor.output_distribution_params
+            entropy = self.actor.output_entropy
+            kl_mean = torch.zeros(())
+            with torch.no_grad():
+                kl_mean = self.actor.get_kl_divergence(batch.old_distribution_params, params).mean()  # type: ignore[arg-type]
+            if self.desired_kl is not None and self.schedule == "adaptive":
+                self._adapt_learning_rate(kl_mean.clone())
+            ratio = torch.exp(log_prob - torch.squeeze(batch.old_actions_log_prob))  # type: ignore[arg-type]
+            advantages = torch.squeeze(batch.advantages)  # type: ignore[arg-type]
+            surrogate = torch.max(
+                -advantages * ratio, -advantages * ratio.clamp(1.0 - self.clip_param, 1.0 + self.clip_param)
+            ).mean()
+            if self.use_clipped_value_loss:
+                clipped = batch.values + (values - batch.values).clamp(-self.clip_param, self.clip_param)
+                value_loss = torch.max((values - batch.returns).pow(2), (clipped - batch.returns).pow(2)).mean()
+            else:
+                value_loss = (batch.returns - values).pow(2).mean()
+            estimator_loss, per_group = self.actor.estimator_losses(self.estimator_slices)
+            loss = (
+                surrogate
+                + self.value_loss_coef * value_loss
+                - self.entropy_coef * entropy.mean()
+                + self.estimator_loss_coef * estimator_loss
+            )
+            self.optimizer.zero_grad()
+            loss.backward()
+            if self.is_multi_gpu:
+                self.reduce_parameters()
+            nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+            nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+            self.optimizer.step()
+            updates += 1
+            sums["value"] += value_loss.item()
+            sums["surrogate"] += surrogate.item()
+            sums["entropy"] += entropy.mean().item()
+            sums["estimator"] += estimator_loss.item()
+            sums["kl"] += kl_mean.item()
+            for name, value in per_group.items():
+                sums[f"estimator/{name}"] += value
+        obs = self.storage.observations.flatten(0, 1)
+        self.actor.update_normalization(obs)  # type: ignore[arg-type]
+        self.critic.update_normalization(obs)  # type: ignore[arg-type]
+        self.storage.clear()
+        return {k: v / max(updates, 1) for k, v in sums.items()}

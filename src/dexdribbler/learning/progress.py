@@ -1,0 +1,152 @@
+"""Per-iteration statistics, the console progress line, and the run's curves and summary
+(CSV, PNG, markdown), all written atomically."""
+
+from __future__ import annotations
+
+import collections
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+
+CURVE_COLUMNS = (
+    "iteration", "env_steps", "wall_s", "steps_per_s", "mean_episode_reward", "mean_episode_length_s",
+    "ball_vel_tracking_reward", "ball_vel_error_mps", "guidance_vel_error_mps", "shaping_factor", "fall_rate",
+    "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "collect_s", "update_s",
+    "env_s", "inference_s",
+)  # fmt: skip
+
+
+class IterationStats:
+    """Episode returns and the env's log, accumulated over one iteration's rollout."""
+
+    def __init__(self, num_envs: int, device: str, dt_s: float) -> None:
+        self.dt_s = dt_s
+        self.returns = torch.zeros(num_envs, device=device)
+        self.lengths = torch.zeros(num_envs, device=device)
+        self.finished_returns: collections.deque[float] = collections.deque(maxlen=500)
+        self.finished_lengths: collections.deque[float] = collections.deque(maxlen=500)
+        self.begin()
+
+    def begin(self) -> None:
+        self.log_sums: dict[str, float] = collections.defaultdict(float)
+        self.log_counts: dict[str, int] = collections.defaultdict(int)
+        self.episodes = 0
+        self.falls = 0.0
+        self.env_s = 0.0
+        self.inference_s = 0.0
+
+    def add_step(self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, inference_s: float, env_s: float) -> None:
+        self.returns += rewards
+        self.lengths += 1
+        ended = dones.nonzero().squeeze(-1)
+        if len(ended):
+            self.finished_returns.extend(self.returns[ended].tolist())
+            self.finished_lengths.extend(self.lengths[ended].tolist())
+            self.returns[ended] = 0.0
+            self.lengths[ended] = 0.0
+            self.episodes += len(ended)
+        for key, value in extras.get("log", {}).items():
+            self.log_sums[key] += float(value)
+            self.log_counts[key] += 1
+        self.falls += float(extras.get("log", {}).get("Episode_Termination/illegal_contact", 0.0))
+        self.env_s += env_s
+        self.inference_s += inference_s
+
+    def log_means(self) -> dict[str, float]:
+        return {k: self.log_sums[k] / self.log_counts[k] for k in self.log_sums}
+
+    def row(self, iteration: int, env_steps: int, losses: dict[str, float], collect_s: float, update_s: float) -> dict:
+        logs = self.log_means()
+        nan = float("nan")
+        mean = lambda values: sum(values) / len(values) if values else nan  # noqa: E731
+        row = {
+            "iteration": iteration,
+            "env_steps": env_steps,
+            "steps_per_s": nan,
+            "mean_episode_reward": mean(self.finished_returns),
+            "mean_episode_length_s": mean(self.finished_lengths) * self.dt_s,
+            "ball_vel_tracking_reward": logs.get("Episode_Reward/dribbling_ball_vel", nan),
+            "ball_vel_error_mps": logs.get("Metrics/ball_vel_error_mps", nan),
+            "guidance_vel_error_mps": logs.get("Metrics/guidance_vel_error_mps", nan),
+            "shaping_factor": logs.get("Metrics/shaping_factor", nan),
+            "fall_rate": self.falls / self.episodes if self.episodes else 0.0,
+            "collect_s": collect_s,
+            "update_s": update_s,
+            "env_s": self.env_s,
+            "inference_s": self.inference_s,
+            **{k: v for k, v in losses.items() if "/" not in k},
+        }
+        return row
+
+
+def format_progress(row: dict[str, float], total: int, eta_s: float) -> str:
+    steps_per_s = row["steps_per_s"]
+    eta = f"{int(eta_s // 60):d}:{int(eta_s % 60):02d}"
+    return (
+        f"it {row['iteration']:>5}/{total} | {steps_per_s / 1000:6.1f}k steps/s | ETA {eta:>6} | "
+        f"reward {row['mean_episode_reward']:8.3f} | |c-v_ball| {row['ball_vel_error_mps']:.3f} m/s | "
+        f"fall rate {row['fall_rate']:.2f} | est {row.get('estimator', float('nan')):.3f}"
+    )
+
+
+def write_curves(run_dir: Path, rows: list[dict[str, float]], cfg: Any) -> None:
+    """curves.csv, curves.png and summary.{json,md} of a run."""
+    if not rows:
+        return
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(CURVE_COLUMNS), extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(run_dir / "curves.csv", buf.getvalue())
+    plot_curves({cfg.name: rows}, run_dir / "curves.png")
+    last = rows[-1]
+    summary = {
+        "method": cfg.method,
+        "iterations": last["iteration"],
+        "env_steps": last["env_steps"],
+        "wall_s": last["wall_s"],
+        "final": {k: last[k] for k in CURVE_COLUMNS if k in last},
+        "best_mean_episode_reward": max(
+            (r["mean_episode_reward"] for r in rows if not math.isnan(r["mean_episode_reward"])), default=None
+        ),
+    }
+    write_json_atomic(run_dir / "summary.json", summary)
+    lines = [f"# {cfg.name}", "", f"method `{cfg.method}`, {last['iteration']} iterations, "
+             f"{last['env_steps']:,} env steps, {last['wall_s'] / 60:.1f} min", "", "| figure | first | last |",
+             "| --- | --- | --- |"]  # fmt: skip
+    for key in ("mean_episode_reward", "ball_vel_tracking_reward", "ball_vel_error_mps", "guidance_vel_error_mps",
+                "fall_rate", "steps_per_s"):  # fmt: skip
+        lines.append(f"| {key} | {rows[0].get(key, float('nan')):.4g} | {last.get(key, float('nan')):.4g} |")
+    write_text_atomic(run_dir / "summary.md", "\n".join(lines) + "\n")
+
+
+def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
+    """Total reward, ball-velocity tracking reward, guidance error and ball error over env steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (
+        ("mean_episode_reward", "mean episode reward (shaped)"),
+        ("ball_vel_tracking_reward", "ball-velocity tracking reward / s"),
+        ("guidance_vel_error_mps", "guidance error |v - v_ref| (m/s)"),
+        ("ball_vel_error_mps", "ball tracking error |c - v_ball| (m/s)"),
+    )
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
+    for ax, (key, title) in zip(axes.ravel(), panels, strict=True):
+        for name, rows in runs.items():
+            ax.plot([r["env_steps"] / 1e6 for r in rows], [r.get(key, float("nan")) for r in rows], label=name)
+        ax.set_title(title)
+        ax.set_xlabel("env steps (M)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)

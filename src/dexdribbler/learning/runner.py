@@ -1,0 +1,276 @@
+"""The training loop: rollouts, PPO + estimator updates, logging, checkpoints, resume,
+multi-process training.
+
+Built on rsl-rl-lib's pieces (models, rollout storage, GAE, PPO state) with our own loop, so
+that it can print what a dribbling run needs (steps/s, ETA, reward, ball tracking error,
+fall rate), keep the last K and the best checkpoints atomically, resume with RNG states, and
+run torch.distributed on CPU (gloo) as well as on GPUs (NCCL, launched by ``torchrun``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.storage import RolloutStorage
+
+from dexdribbler.learning.checkpoint import (
+    CheckpointError,
+    check_compatible,
+    config_dict,
+    load_checkpoint,
+    save_checkpoint,
+)
+from dexdribbler.learning.config import TrainCfg, env_cfg_for
+from dexdribbler.learning.models import EstimatorActor
+from dexdribbler.learning.ppo import EstimatorPPO
+from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.utils.threads import torch_threads
+
+
+def estimator_groups(layout: list[tuple[str, slice]]) -> dict[str, slice]:
+    """Coarse target groups for logging: DR parameters, body state, ball state, prediction."""
+
+    def group(name: str) -> str:
+        if name.startswith("dr/"):
+            return "dr_params"
+        if name.startswith("base_"):
+            return "body"
+        return "ball_prediction" if name.endswith("pred_b") else "ball"
+
+    out: dict[str, slice] = {}
+    for name, sl in layout:
+        g = group(name)
+        out[g] = slice(out[g].start, sl.stop) if g in out else sl
+    return out
+
+
+def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | None) -> EstimatorPPO:
+    """Actor with estimator, critic, storage and EstimatorPPO for ``env``."""
+    obs = env.get_observations().to(cfg.device)
+    groups = {"actor": ["policy"], "critic": ["critic"]}
+    m, p = cfg.model, cfg.ppo
+    actor = EstimatorActor(
+        obs, groups, "actor", env.num_actions,
+        hidden_dims=m.actor_hidden_dims, activation=m.activation, obs_normalization=m.obs_normalization,
+        distribution_cfg={"class_name": "GaussianDistribution", "init_std": m.init_noise_std},
+        estimator_hidden_dims=m.estimator_hidden_dims, step_obs_dim=env.step_obs_dim,
+        actor_input=m.actor_input, detach_estimate=m.detach_estimate,
+    )  # fmt: skip
+    critic = MLPModel(
+        obs, groups, "critic", 1, hidden_dims=m.critic_hidden_dims, activation=m.activation,
+        obs_normalization=m.obs_normalization,
+    )  # fmt: skip
+    storage = RolloutStorage("rl", env.num_envs, p.num_steps_per_env, obs, [env.num_actions], cfg.device)
+    alg = EstimatorPPO(
+        actor, critic, storage, num_learning_epochs=p.num_learning_epochs, num_mini_batches=p.num_mini_batches,
+        clip_param=p.clip_param, gamma=p.gamma, lam=p.lam, value_loss_coef=p.value_loss_coef,
+        entropy_coef=p.entropy_coef, learning_rate=p.learning_rate, max_grad_norm=p.max_grad_norm,
+        use_clipped_value_loss=p.use_clipped_value_loss, schedule=p.schedule, desired_kl=p.desired_kl,
+        device=cfg.device, multi_gpu_cfg=multi_gpu, estimator_loss_coef=p.estimator_loss_coef,
+    )  # fmt: skip
+    alg.estimator_slices = estimator_groups(env.observation_layout()["estimator"])
+    return alg
+
+
+def _distributed(cfg: TrainCfg) -> dict[str, int] | None:
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    if world_size <= 1:
+        return None
+    rank, local = int(os.environ.get("RANK", "0")), int(os.environ.get("LOCAL_RANK", "0"))
+    backend = "nccl" if cfg.device.startswith("cuda") else "gloo"
+    if not torch.distributed.is_initialized():
+        torch.distributed.init_process_group(backend=backend, rank=rank, world_size=world_size)
+    if cfg.device.startswith("cuda"):
+        torch.cuda.set_device(local)
+        cfg.device = f"cuda:{local}"
+    return {"global_rank": rank, "local_rank": local, "world_size": world_size}
+
+
+class Trainer:
+    """One training run (see module docstring)."""
+
+    def __init__(self, cfg: TrainCfg, quiet: bool = False) -> None:
+        self.cfg = cfg
+        self.multi_gpu = _distributed(cfg)
+        self.rank = self.multi_gpu["global_rank"] if self.multi_gpu else 0
+        self.quiet = quiet or self.rank != 0
+        seed = cfg.seed + self.rank
+        torch.manual_seed(seed)
+        np.random.seed(seed)
+        self.env = DribbleEnv(
+            env_cfg_for(cfg.method, cfg.terrain), cfg.num_envs, seed=seed, backend=cfg.backend,
+            threads=cfg.threads, device=cfg.device,
+        )  # fmt: skip
+        self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
+        self.run_dir = Path(cfg.log_dir) / cfg.name
+        self.iteration = 0
+        self.best_reward = -math.inf
+        self.rows: list[dict[str, float]] = []
+        if cfg.resume:
+            self._resume(cfg.resume)
+        if self.multi_gpu:
+            self.alg.broadcast_parameters()
+        self.writer = None
+        if self.rank == 0:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            self.writer = SummaryWriter(str(self.run_dir / "tensorboard"), purge_step=self.iteration)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict[str, Any]:
+        world = self.env.world
+        return {
+            "actor": self.alg.actor.state_dict(),
+            "critic": self.alg.critic.state_dict(),
+            "optimizer": self.alg.optimizer.state_dict(),
+            "learning_rate": self.alg.learning_rate,
+            "iteration": self.iteration,
+            "best_reward": self.best_reward,
+            "rows": self.rows,
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy_global": np.random.get_state(),
+                "world": world.rng.bit_generator.state,
+                "env": self.env.generator.get_state(),
+            },
+            "train_cfg": config_dict(self.cfg),
+            "env_cfg": config_dict(self.env.cfg),
+            "layout": self.env.observation_layout(),
+        }
+
+    def _resume(self, path: str) -> None:
+        state = load_checkpoint(path)
+        check_compatible(state, self.cfg.method, self.env.observation_layout(), path)
+        try:
+            self.alg.actor.load_state_dict(state["actor"])
+            self.alg.critic.load_state_dict(state["critic"])
+            self.alg.optimizer.load_state_dict(state["optimizer"])
+        except (RuntimeError, KeyError, ValueError) as err:
+            raise CheckpointError(f"checkpoint {path!r} does not fit these networks: {err}") from err
+        self.alg.learning_rate = state["learning_rate"]
+        for group in self.alg.optimizer.param_groups:
+            group["lr"] = self.alg.learning_rate
+        self.iteration = state["iteration"]
+        self.best_reward = state["best_reward"]
+        self.rows = list(state["rows"])
+        rng = state["rng"]
+        torch.set_rng_state(rng["torch"])
+        np.random.set_state(rng["numpy_global"])
+        self.env.world.rng.bit_generator.state = rng["world"]
+        self.env.generator.set_state(rng["env"])
+        if not self.quiet:
+            print(f"resumed from {path} at iteration {self.iteration}")
+
+    def save(self, name: str) -> Path:
+        path = self.run_dir / name
+        save_checkpoint(path, self.state())
+        return path
+
+    def _prune(self) -> None:
+        periodic = sorted(self.run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+        for old in periodic[: -self.cfg.keep_last]:
+            old.unlink(missing_ok=True)
+
+    # ------------------------------------------------------------------ loop
+    def collect(self, obs: Any, stats: IterationStats) -> Any:
+        cpu = self.cfg.device == "cpu"
+        with torch.inference_mode():
+            for _ in range(self.cfg.ppo.num_steps_per_env):
+                t0 = time.perf_counter()
+                actions = self.alg.act(obs)  # network inference: every core
+                t1 = time.perf_counter()
+                # env-side math on one thread: the cores belong to the physics (utils/threads.py)
+                with torch_threads(1) if cpu else contextlib.nullcontext():
+                    obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
+                t2 = time.perf_counter()
+                obs, rewards, dones = obs.to(self.cfg.device), rewards.to(self.cfg.device), dones.to(self.cfg.device)
+                self.alg.process_env_step(obs, rewards, dones, extras)
+                stats.add_step(rewards, dones, extras, inference_s=t1 - t0, env_s=t2 - t1)
+            self.alg.compute_returns(obs)
+        return obs
+
+    def learn(self) -> list[dict[str, float]]:
+        cfg = self.cfg
+        obs = self.env.get_observations().to(cfg.device)
+        self.alg.train_mode()
+        stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
+        start_it, start_time = self.iteration, time.time()
+        steps_per_it = cfg.ppo.num_steps_per_env * cfg.num_envs * (self.multi_gpu["world_size"] if self.multi_gpu else 1)
+        while self.iteration < cfg.iterations:
+            t0 = time.perf_counter()
+            stats.begin()
+            obs = self.collect(obs, stats)
+            t1 = time.perf_counter()
+            losses = self.alg.update()
+            t2 = time.perf_counter()
+            self.iteration += 1
+            row = stats.row(self.iteration, self.iteration * steps_per_it, losses, collect_s=t1 - t0, update_s=t2 - t1)
+            row["steps_per_s"] = steps_per_it / (t2 - t0)
+            row["learning_rate"] = self.alg.learning_rate
+            row["action_std"] = float(self.alg.actor.output_std.detach().mean())
+            row["wall_s"] = (self.rows[-1]["wall_s"] if self.rows else 0.0) + (t2 - t0)
+            self.rows.append(row)
+            if self.rank == 0:
+                self._log(row, stats.log_means())
+                done = self.iteration - start_it
+                eta = (time.time() - start_time) / done * (cfg.iterations - self.iteration)
+                if not self.quiet:
+                    print(format_progress(row, cfg.iterations, eta), flush=True)
+                if self.iteration % cfg.save_interval == 0 or self.iteration == cfg.iterations:
+                    self._checkpoint(row)
+        if self.rank == 0:
+            self.save("last.pt")
+            write_curves(self.run_dir, self.rows, cfg)
+            if self.writer:
+                self.writer.close()
+        return self.rows
+
+    def _checkpoint(self, row: dict[str, float]) -> None:
+        self.save(f"model_{self.iteration}.pt")
+        self._prune()
+        window = [r["mean_episode_reward"] for r in self.rows[-10:] if not math.isnan(r["mean_episode_reward"])]
+        smoothed = float(np.mean(window)) if window else -math.inf
+        if smoothed > self.best_reward:
+            self.best_reward = smoothed
+            self.save("best.pt")
+        write_curves(self.run_dir, self.rows, self.cfg)
+
+    def _log(self, row: dict[str, float], env_log: dict[str, float]) -> None:
+        if self.writer is None:
+            return
+        it = self.iteration
+        for key, value in row.items():
+            if key not in ("iteration",) and not math.isnan(value):
+                self.writer.add_scalar(f"Train/{key}", value, it)
+        for key, value in env_log.items():
+            self.writer.add_scalar(key, value, it)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def run_train(cfg: TrainCfg) -> Path:
+    """Train; returns the run directory."""
+    trainer = Trainer(cfg)
+    try:
+        trainer.learn()
+    finally:
+        trainer.close()
+    return trainer.run_dir
+
+
+def main(cfg: TrainCfg) -> None:
+    run_dir = run_train(cfg)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(f"run written to {run_dir} (curves.png, curves.csv, summary.md, last.pt, best.pt)")
+

@@ -1,0 +1,88 @@
+"""Training runs: files, checkpoints kept and pruned, resume, bad checkpoints, presets."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from dexdribbler.cli import main as cli
+from dexdribbler.learning.checkpoint import CheckpointError, load_checkpoint
+from dexdribbler.learning.config import METHODS, TrainCfg, env_cfg_for
+from dexdribbler.learning.runner import Trainer
+from tests.learning.helpers import tiny_cfg
+
+
+def test_a_run_writes_curves_summary_and_checkpoints(tmp_path: Path) -> None:
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=4), quiet=True)
+    rows = trainer.learn()
+    run = trainer.run_dir
+    assert len(rows) == 4 and rows[-1]["env_steps"] == 4 * 8 * 8
+    assert sorted(p.name for p in run.glob("model_*.pt")) == ["model_3.pt", "model_4.pt"]  # keep_last=2
+    assert (run / "last.pt").is_file() and (run / "best.pt").is_file()
+    assert (run / "curves.png").stat().st_size > 10_000
+    with open(run / "curves.csv") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 4 and float(table[-1]["steps_per_s"]) > 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["iterations"] == 4 and summary["method"] == "dexdribbler"
+    assert list((run / "tensorboard").iterdir())
+    assert not list(run.glob(".*tmp*"))
+
+
+def test_resume_restores_networks_optimiser_iteration_and_rng(tmp_path: Path) -> None:
+    first = Trainer(tiny_cfg(tmp_path, iterations=2), quiet=True)
+    first.learn()
+    state = load_checkpoint(first.run_dir / "model_2.pt")
+    resumed = Trainer(tiny_cfg(tmp_path, iterations=3, resume=str(first.run_dir / "model_2.pt"), run_name="r"), quiet=True)
+    assert resumed.iteration == 2
+    for key, value in state["actor"].items():
+        assert torch.equal(resumed.alg.actor.state_dict()[key], value), key
+    assert torch.equal(resumed.alg.actor.obs_normalizer._mean, first.alg.actor.obs_normalizer._mean)
+    assert torch.equal(torch.get_rng_state(), state["rng"]["torch"])
+    assert resumed.env.world.rng.bit_generator.state == state["rng"]["world"]
+    assert resumed.alg.learning_rate == state["learning_rate"]
+    assert resumed.alg.optimizer.state_dict()["state"][0]["step"] == first.alg.optimizer.state_dict()["state"][0]["step"]
+    rows = resumed.learn()
+    assert [r["iteration"] for r in rows] == [1, 2, 3]
+
+
+def test_bad_checkpoints_get_clear_errors(tmp_path: Path) -> None:
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupted or not a torch file"):
+        Trainer(tiny_cfg(tmp_path, resume=str(garbage)), quiet=True)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Trainer(tiny_cfg(tmp_path, resume=str(tmp_path / "missing.pt")), quiet=True)
+    torch.save({"something": 1}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a dexdribbler checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=1), quiet=True)
+    trainer.learn()
+    with pytest.raises(CheckpointError, match="trained with method 'dexdribbler', not 'dribblebot'"):
+        Trainer(tiny_cfg(tmp_path, method="dribblebot", resume=str(trainer.run_dir / "last.pt")), quiet=True)
+
+
+def test_presets_differ_only_in_the_two_switches() -> None:
+    cfgs = {m: env_cfg_for(m) for m in METHODS}
+    assert cfgs["dexdribbler"].shaping.mode == "released"
+    assert cfgs["dribblebot_plus"].shaping.mode == "off" and cfgs["dribblebot"].shaping.mode == "off"
+    assert cfgs["dribblebot"].observations.estimator_targets == "reduced"
+    assert cfgs["dribblebot_plus"].observations.estimator_targets == "full"
+    for cfg in cfgs.values():
+        assert cfg.world == cfgs["dexdribbler"].world  # same DR ranges, terrain, physics
+        assert cfg.rewards == cfgs["dexdribbler"].rewards
+
+
+def test_train_config_errors_name_the_value(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown method 'dribbler'"):
+        TrainCfg(method="dribbler")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="--num-envs must be >= 1, got 0"):
+        TrainCfg(num_envs=0)
+    with pytest.raises(ValueError, match="--device must be cpu"):
+        TrainCfg(device="tpu")
+    with pytest.raises(SystemExit):
+        cli(["train", "--method", "nope"])
