@@ -25,9 +25,9 @@ class Command:
 
 def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.sim import BenchSimCfg
+    from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.bench.train import BenchTrainCfg
     from dexdribbler.bench.train import main as bench_train
-    from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
     from dexdribbler.learning.config import TrainCfg

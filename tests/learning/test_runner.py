@@ -37,7 +37,9 @@ def test_resume_restores_networks_optimiser_iteration_and_rng(tmp_path: Path) ->
     first = Trainer(tiny_cfg(tmp_path, iterations=2), quiet=True)
     first.learn()
     state = load_checkpoint(first.run_dir / "model_2.pt")
-    resumed = Trainer(tiny_cfg(tmp_path, iterations=3, resume=str(first.run_dir / "model_2.pt"), run_name="r"), quiet=True)
+    resumed = Trainer(
+        tiny_cfg(tmp_path, iterations=3, resume=str(first.run_dir / "model_2.pt"), run_name="r"), quiet=True
+    )
     assert resumed.iteration == 2
     for key, value in state["actor"].items():
         assert torch.equal(resumed.alg.actor.state_dict()[key], value), key
@@ -45,7 +47,9 @@ def test_resume_restores_networks_optimiser_iteration_and_rng(tmp_path: Path) ->
     assert torch.equal(torch.get_rng_state(), state["rng"]["torch"])
     assert resumed.env.world.rng.bit_generator.state == state["rng"]["world"]
     assert resumed.alg.learning_rate == state["learning_rate"]
-    assert resumed.alg.optimizer.state_dict()["state"][0]["step"] == first.alg.optimizer.state_dict()["state"][0]["step"]
+    assert (
+        resumed.alg.optimizer.state_dict()["state"][0]["step"] == first.alg.optimizer.state_dict()["state"][0]["step"]
+    )
     rows = resumed.learn()
     assert [r["iteration"] for r in rows] == [1, 2, 3]
 

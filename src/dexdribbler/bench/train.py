@@ -55,7 +55,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         physics = {"s": 0.0}
         world_step = trainer.env.world.step
 
-        def timed_step(targets):  # noqa: ANN001, ANN202
+        def timed_step(targets):
             start = time.perf_counter()
             out = world_step(targets)
             physics["s"] += time.perf_counter() - start

@@ -63,7 +63,7 @@ def config_dict(cfg: object) -> dict[str, Any]:
     return dataclasses.asdict(cfg)  # type: ignore[call-overload]
 
 
-def train_cfg_from_state(state: dict[str, Any], **overrides: Any):  # noqa: ANN201 - TrainCfg
+def train_cfg_from_state(state: dict[str, Any], **overrides: Any):
     """The TrainCfg a checkpoint was trained with, with ``overrides`` applied."""
     from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg
 
@@ -72,7 +72,7 @@ def train_cfg_from_state(state: dict[str, Any], **overrides: Any):  # noqa: ANN2
     return TrainCfg(**{**tc, "model": model, "ppo": PPOCfg(**tc["ppo"]), "resume": None, **overrides})
 
 
-def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):  # noqa: ANN201
+def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):
     """The checkpoint's actor (with estimator and normalisers), built for ``env``, in eval mode."""
     from dexdribbler.learning.runner import build_algorithm
 
@@ -86,7 +86,7 @@ def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str
     return actor.eval()
 
 
-def load_policy(path: str | Path, env: Any, device: str = "cpu"):  # noqa: ANN201 - returns a Policy
+def load_policy(path: str | Path, env: Any, device: str = "cpu"):
     """A deterministic policy from a checkpoint, for play and evaluation."""
     actor = restore_actor(load_checkpoint(path), env, path, device)
 

@@ -52,7 +52,9 @@ class EstimatorActor(MLPModel):
         self.step_obs_dim = step_obs_dim
         self.actor_input = actor_input
         self.detach_estimate = detach_estimate
-        super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization, distribution_cfg)
+        super().__init__(
+            obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization, distribution_cfg
+        )
         self.estimator = MLP(self.obs_dim, self.target_dim, estimator_hidden_dims, activation)
         self.target_normalizer = EmpiricalNormalization(self.target_dim)
         self.estimate: torch.Tensor | None = None
@@ -72,11 +74,13 @@ class EstimatorActor(MLPModel):
         obs_part = history_normalised if self.actor_input == "history" else history_normalised[:, -self.step_obs_dim :]
         return torch.cat([obs_part, z], dim=-1)
 
-    def get_latent(self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: object = None) -> torch.Tensor:
+    def get_latent(
+        self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: object = None
+    ) -> torch.Tensor:
         history = super().get_latent(obs, masks, hidden_state)  # concatenated and normalised
         estimate = self.encode(history)
         self.estimate = estimate
-        if self.estimator_group in obs.keys():
+        if self.estimator_group in obs:
             self.estimate_target = self.target_normalizer(obs[self.estimator_group])
         return self.actor_latent(history, estimate)
 

@@ -45,7 +45,7 @@ class EstimatorPPO(PPO):
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate
 
-    def update(self) -> dict[str, float]:  # noqa: PLR0915 - one loop, as in rsl-rl
+    def update(self) -> dict[str, float]:
         if self.actor.is_recurrent or self.critic.is_recurrent:
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)

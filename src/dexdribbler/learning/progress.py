@@ -41,7 +41,9 @@ class IterationStats:
         self.env_s = 0.0
         self.inference_s = 0.0
 
-    def add_step(self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, inference_s: float, env_s: float) -> None:
+    def add_step(
+        self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, inference_s: float, env_s: float
+    ) -> None:
         self.returns += rewards
         self.lengths += 1
         ended = dones.nonzero().squeeze(-1)

@@ -205,7 +205,9 @@ class Trainer:
         self.alg.train_mode()
         stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
         start_it, start_time = self.iteration, time.time()
-        steps_per_it = cfg.ppo.num_steps_per_env * cfg.num_envs * (self.multi_gpu["world_size"] if self.multi_gpu else 1)
+        steps_per_it = (
+            cfg.ppo.num_steps_per_env * cfg.num_envs * (self.multi_gpu["world_size"] if self.multi_gpu else 1)
+        )
         while self.iteration < cfg.iterations:
             t0 = time.perf_counter()
             stats.begin()
@@ -273,4 +275,3 @@ def main(cfg: TrainCfg) -> None:
     run_dir = run_train(cfg)
     if int(os.environ.get("RANK", "0")) == 0:
         print(f"run written to {run_dir} (curves.png, curves.csv, summary.md, last.pt, best.pt)")
-
