@@ -1,9 +1,10 @@
 """``dexdribbler play``: watch the env run a policy.
 
-With a display, the MuJoCo viewer shows env 0 in real time; without one (or with
-``--video``), frames are rendered offscreen (EGL on headless machines) into an MP4. The
-commanded ball velocity (green), the guidance's reference body velocity (orange) and the
-Raibert foot targets (orange dots) are drawn into the scene.
+With a display, the MuJoCo viewer shows env 0 in real time and the arrow keys set the
+ball-velocity command (space: stop). Without one (or with ``--video``), frames are rendered
+offscreen (EGL on headless machines) into an MP4. The commanded ball velocity (green), the
+guidance's reference body velocity (orange) and the Raibert foot targets (orange dots) are
+drawn into the scene.
 """
 
 from __future__ import annotations
@@ -128,7 +129,20 @@ def run_play(cfg: PlayCfg) -> Path | None:
     if not headless:
         import mujoco.viewer
 
-        with mujoco.viewer.launch_passive(env.world.model, data) as viewer:
+        command = list(cfg.command) if cfg.command else [0.0, 0.0]
+        keys = {265: (0.25, 0.0), 264: (-0.25, 0.0), 263: (0.0, 0.25), 262: (0.0, -0.25)}  # arrows (GLFW codes)
+
+        def on_key(keycode: int) -> None:
+            """Arrow keys change the ball-velocity command by 0.25 m/s (world frame); space stops."""
+            if keycode == 32:
+                command[:] = [0.0, 0.0]
+            elif keycode in keys:
+                command[0] = max(-1.5, min(1.5, command[0] + keys[keycode][0]))
+                command[1] = max(-1.5, min(1.5, command[1] + keys[keycode][1]))
+            cfg.command = (command[0], command[1])
+            print(f"command: vx {command[0]:+.2f} vy {command[1]:+.2f} m/s")
+
+        with mujoco.viewer.launch_passive(env.world.model, data, key_callback=on_key) as viewer:
             for _ in range(steps):
                 if not viewer.is_running():
                     break

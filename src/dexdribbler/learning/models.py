@@ -80,7 +80,7 @@ class EstimatorActor(MLPModel):
         history = super().get_latent(obs, masks, hidden_state)  # concatenated and normalised
         estimate = self.encode(history)
         self.estimate = estimate
-        if self.estimator_group in obs:
+        if self.estimator_group in obs.keys():  # noqa: SIM118 - older TensorDicts reject `in`
             self.estimate_target = self.target_normalizer(obs[self.estimator_group])
         return self.actor_latent(history, estimate)
 

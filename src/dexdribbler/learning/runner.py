@@ -223,7 +223,7 @@ class Trainer:
             row["wall_s"] = (self.rows[-1]["wall_s"] if self.rows else 0.0) + (t2 - t0)
             self.rows.append(row)
             if self.rank == 0:
-                self._log(row, stats.log_means())
+                self._log(row, {**stats.log_means(), **{f"Loss/{k}": v for k, v in losses.items()}})
                 done = self.iteration - start_it
                 eta = (time.time() - start_time) / done * (cfg.iterations - self.iteration)
                 if not self.quiet:
