@@ -30,6 +30,7 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.train import main as bench_train
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
+    from dexdribbler.eval import report as ev
     from dexdribbler.learning.config import TrainCfg
     from dexdribbler.learning.export import ExportCfg
     from dexdribbler.learning.export import main as export
@@ -42,6 +43,11 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("export",): Command(ExportCfg, export, "checkpoint -> one ONNX graph (history -> joint targets) + metadata"),
         ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
         ("bench", "train"): Command(BenchTrainCfg, bench_train, "end-to-end training throughput with its breakdown"),
+        ("eval", "ate"): Command(ev.EvalAteCfg, ev.eval_ate, "ball-velocity tracking error per terrain"),
+        ("eval", "circle"): Command(ev.EvalCircleCfg, ev.eval_circle, "5 m circle in velocity space, C_D 0.2 and 0"),
+        ("eval", "stop"): Command(ev.EvalStopCfg, ev.eval_stop, "dribble forward 5 s, then stop the ball"),
+        ("eval", "curves"): Command(ev.EvalCurvesCfg, ev.eval_curves, "learning curves of training runs"),
+        ("eval", "all"): Command(ev.EvalAllCfg, ev.eval_all, "every experiment for several policies, one report"),
         ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
         ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),
     }

@@ -369,6 +369,19 @@ class DribbleEnv(VecEnv):
         log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(TERMINATION_CAUSES, counts, strict=True)})
         return log
 
+    def reset_history(self) -> None:
+        """Re-read the state into the ball buffers and fill the history with the current
+        observation (after an external edit of the world state, e.g. by an experiment)."""
+        s = read_snapshot(self.world, self.device)
+        ids = torch.arange(self.num_envs, device=self.device)
+        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)
+        self.ball_history_b.copy_(current[:, None].expand(-1, self.ball_history_b.shape[1], -1))
+        self.ball_observed_b.copy_(ball_pos_in_body(current[:, :3]))
+        saved = self.episode_length_buf.clone()
+        self.episode_length_buf[ids] = 0
+        self._observations(s, add_to_history=False)
+        self.episode_length_buf.copy_(saved)
+
     # ------------------------------------------------------------------ introspection
     def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
         """Named slices of every observation group (one step of ``policy``)."""

@@ -1,0 +1,190 @@
+"""What every experiment shares: resolving a policy (scripted, checkpoint or ONNX), the
+evaluation env, batched rollouts under a command schedule, progress output.
+
+Evaluation env: the training task of the policy's method on the requested terrain, with the
+terminations switched off (a run lasts its full duration whatever happens; the metrics
+judge it), no command resampling inside the env (the experiment sets the commands), and
+the ball starting at rest. Seeds fix initial states, domain randomisation and commands, so
+that every policy meets the same runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from dexdribbler.learning.config import METHODS, env_cfg_for
+from dexdribbler.policies import SCRIPTED, scripted_policy
+from dexdribbler.sim.terrains import TerrainCfg, available_terrains
+from dexdribbler.tasks.commands import CommandCfg
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.tasks.terminations import TerminationCfg
+from dexdribbler.utils.threads import torch_threads
+
+Policy = Callable[[TensorDict], torch.Tensor]
+PAPER_TERRAINS = ("low", "mid", "high", "ramp", "gravel")
+
+
+@dataclass
+class PolicySpec:
+    """A policy to evaluate: its name in reports, where it comes from, its method."""
+
+    name: str
+    source: str
+    method: str
+
+
+def resolve_policy_spec(source: str, name: str | None = None) -> PolicySpec:
+    """Check a policy argument before any work: scripted name, checkpoint or ONNX file."""
+    if source in SCRIPTED:
+        return PolicySpec(name or source, source, "dexdribbler")
+    path = Path(source)
+    if not path.is_file():
+        raise ValueError(f"policy {source!r} is neither a scripted policy {list(SCRIPTED)} nor an existing file")
+    if path.suffix == ".onnx":
+        import onnx
+
+        meta = {p.key: json.loads(p.value) for p in onnx.load(str(path)).metadata_props}
+        if meta.get("format") != "dexdribbler-policy-1":
+            raise ValueError(f"{source!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
+        return PolicySpec(name or path.stem, source, meta["method"])
+    from dexdribbler.learning.checkpoint import load_checkpoint
+
+    state = load_checkpoint(path)
+    method = state["train_cfg"]["method"]
+    if method not in METHODS:
+        raise ValueError(f"checkpoint {source!r} has an unknown method {method!r}")
+    return PolicySpec(name or f"{method}:{path.parent.name}/{path.stem}", source, method)
+
+
+def check_terrains(terrains: list[str]) -> None:
+    unknown = [t for t in terrains if t not in available_terrains()]
+    if unknown:
+        raise ValueError(f"unknown terrain(s) {unknown}; available: {available_terrains()}")
+
+
+def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, duration_s: float) -> DribbleEnv:
+    """The evaluation env of ``spec``'s method on ``terrain`` (see module docstring)."""
+    base = env_cfg_for(spec.method, terrain)
+    world = dataclasses.replace(
+        base.world,
+        terrain=TerrainCfg(name=terrain),
+        ball=dataclasses.replace(base.world.ball, init_speed_range_mps=0.0),
+    )
+    never = TerminationCfg(contact_force_n=math.inf, max_ball_distance_m=math.inf, max_ball_speed_mps=math.inf)
+    cfg = dataclasses.replace(
+        base,
+        world=world,
+        terminations=never,
+        episode_length_s=duration_s + 1.0,
+        commands=CommandCfg(resample_interval_s=duration_s + 1.0),
+    )
+    return DribbleEnv(cfg, num_envs, seed=seed, threads=None)
+
+
+def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
+    if spec.source in SCRIPTED:
+        return scripted_policy(spec.source, env, seed=seed)
+    if spec.source.endswith(".onnx"):
+        import onnxruntime as ort
+
+        session = ort.InferenceSession(spec.source, providers=["CPUExecutionProvider"])
+
+        def onnx_policy(obs: TensorDict) -> torch.Tensor:
+            history = obs["policy"].cpu().numpy().astype(np.float32)
+            return torch.from_numpy(session.run(["actions"], {"observation_history": history})[0])
+
+        return onnx_policy
+    from dexdribbler.learning.checkpoint import load_policy
+
+    return load_policy(spec.source, env)
+
+
+@dataclass
+class Rollout:
+    """Per-step records of a batched run (numpy, shape (steps, N, ...))."""
+
+    command_w: np.ndarray
+    ball_pos_w: np.ndarray
+    ball_vel_w: np.ndarray
+    base_pos_w: np.ndarray
+    fallen: np.ndarray  # (steps, N) bool: trunk, hip or thigh on the ground
+    unstable_resets: int
+
+
+def rollout(
+    env: DribbleEnv,
+    policy: Policy,
+    commands: Callable[[int], torch.Tensor],
+    steps: int,
+    label: str = "",
+    progress: bool = True,
+) -> Rollout:
+    """Run ``steps`` control steps; ``commands(t)`` gives the (N, 2) world command at step t."""
+    records: dict[str, list[np.ndarray]] = {k: [] for k in ("command_w", "ball_pos_w", "ball_vel_w", "base_pos_w")}
+    fallen = []
+    obs = env.get_observations()
+    start = time.perf_counter()
+    idx = env.termination_idx
+    for t in range(steps):
+        with torch.inference_mode():
+            env.command_w[:] = commands(t)
+            obs = _observe_command(env, obs)
+            actions = policy(obs)
+        with torch_threads(1), torch.inference_mode():
+            obs, _, _, _ = env.step(actions)
+        w = env.world
+        records["command_w"].append(env.command_w.cpu().numpy().copy())
+        records["ball_pos_w"].append(w.ball_pos_w.numpy()[:, :2].copy())
+        records["ball_vel_w"].append(w.ball_vel_w.numpy()[:, :2].copy())
+        records["base_pos_w"].append(w.base_pos_w.numpy()[:, :2].copy())
+        fallen.append((w.body_contact_force[:, idx.cpu()] > 1.0).any(dim=1).numpy())
+        if progress and (t + 1) % max(1, steps // 10) == 0:
+            rate = (t + 1) / (time.perf_counter() - start)
+            eta = (steps - t - 1) / rate
+            print(f"  {label} step {t + 1}/{steps} ({rate * env.num_envs:,.0f} env steps/s, ETA {eta:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+    return Rollout(
+        **{k: np.stack(v) for k, v in records.items()},
+        fallen=np.stack(fallen),
+        unstable_resets=env.world.unstable_resets,
+    )
+
+
+def _observe_command(env: DribbleEnv, obs: TensorDict) -> TensorDict:
+    """Put the current command into the newest step of the policy history (the env wrote
+    the previous one when it produced ``obs``)."""
+    step = env.step_obs_dim
+    env.history[:, -1, step - 2 : step] = env.command_w
+    obs["policy"] = env.history.reshape(env.num_envs, -1)
+    return obs
+
+
+def set_ball_ahead(env: DribbleEnv, distance_m: float, speed_mps: float = 0.0) -> torch.Tensor:
+    """Put every ball ``distance_m`` in front of its robot, rolling forward at ``speed_mps``
+    (0: at rest); returns the headings (N, 2)."""
+    w = env.world
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    quat = qpos[:, w.index.base_qpos][:, 3:7]
+    from dexdribbler.sim.world import yaw_from_quat
+
+    yaw = yaw_from_quat(quat)
+    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=1)
+    c, v = w.index.ball_qpos.start, w.index.ball_qvel.start
+    qpos[:, c : c + 2] = qpos[:, w.index.base_qpos][:, :2] + distance_m * heading
+    qvel[:, v : v + 6] = 0.0
+    radius = w.cfg.ball.radius_m
+    qvel[:, v : v + 2] = speed_mps * heading
+    qvel[:, v + 3], qvel[:, v + 4] = -qvel[:, v + 1] / radius, qvel[:, v] / radius  # rolling
+    w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
+    return heading.float()

@@ -1,0 +1,81 @@
+"""The evaluation suite on scripted policies (so that the suite itself is checked)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dexdribbler.cli import main as cli
+from dexdribbler.eval.common import resolve_policy_spec
+from dexdribbler.eval.experiments import ate_commands, run_ate, run_circle, run_stop
+
+
+def test_zero_policy_ate_is_the_mean_command_speed_where_the_ball_stays_still() -> None:
+    result = run_ate(resolve_policy_spec("zero"), "high", num_runs=16, seed=0, duration_s=4.0, interval_s=1.0)
+    assert result["mean_ate_mps"] == pytest.approx(result["mean_command_speed_mps"], rel=0.03)
+    assert len(result["ate_mps"]) == 16
+
+
+def test_same_seeds_same_numbers_and_same_commands_for_every_policy() -> None:
+    a = run_ate(resolve_policy_spec("random"), "mid", num_runs=4, seed=3, duration_s=1.0, interval_s=0.5)
+    b = run_ate(resolve_policy_spec("random"), "mid", num_runs=4, seed=3, duration_s=1.0, interval_s=0.5)
+    assert a["ate_mps"] == b["ate_mps"]
+    c = ate_commands(8, 40.0, 10.0, seed=1)
+    assert c.shape == (4, 8, 2) and c.abs().max() <= 1.0
+    assert np.array_equal(c.numpy(), ate_commands(8, 40.0, 10.0, seed=1).numpy())
+
+
+@pytest.mark.parametrize("terrain", ["low", "ramp", "gravel"])
+def test_scripted_policies_never_crash_an_experiment(terrain: str) -> None:
+    for policy in ("zero", "stand", "random"):
+        spec = resolve_policy_spec(policy)
+        assert np.isfinite(run_ate(spec, terrain, 2, 0, duration_s=0.4, interval_s=0.2)["mean_ate_mps"])
+        assert 0.0 <= run_stop(spec, terrain, 2, 0, dribble_s=0.2, settle_s=0.2)["success_rate"] <= 1.0
+    circle = run_circle(resolve_policy_spec("random"), 0.0, 2, 0, laps=0.02)
+    assert np.isfinite(circle["mean_drift_m"]) and 0.0 <= circle["ball_within_0p5m_fraction"] <= 1.0
+
+
+def test_stop_test_fails_the_zero_policy() -> None:
+    rolling = run_stop(
+        resolve_policy_spec("zero"), "low", 4, 0, dribble_s=2.0, settle_s=1.0, initial_ball_speed_mps=1.0
+    )
+    assert rolling["success_rate"] == 0.0
+    assert min(rolling["max_distance_m"]) > 0.5  # the ball rolled away
+    resting = run_stop(resolve_policy_spec("zero"), "high", 4, 0, dribble_s=1.0, settle_s=0.5)
+    assert resting["success_rate"] == 0.0  # never dribbled
+
+
+def test_zero_policy_circle_drifts_by_the_whole_path() -> None:
+    result = run_circle(resolve_policy_spec("zero"), 0.2, 2, 0, laps=0.25)
+    quarter_chord = 2.5 * np.sqrt(2)  # the commanded path ends a quarter circle away
+    assert result["mean_drift_m"] == pytest.approx(quarter_chord, rel=0.1)
+
+
+def test_bad_input_is_rejected_before_any_work(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"unknown terrain\(s\) \['moon'\]"):
+        cli(["eval", "ate", "--terrains", "moon", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="--num-runs must be > 0, got 0"):
+        cli(["eval", "ate", "--num-runs", "0", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="neither a scripted policy"):
+        cli(["eval", "stop", "--policy", str(tmp_path / "missing.pt"), "--out", str(tmp_path)])
+    (tmp_path / "bad.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="corrupted"):
+        cli(["eval", "all", "--policies", f"zero,{tmp_path / 'bad.pt'}", "--out", str(tmp_path)])
+    assert not (tmp_path / "results.json").exists()
+
+
+def test_eval_all_writes_one_report(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    args = ["eval", "all", "--policies", "zero,stand", "--names", "zero,stand", "--terrains", "high", "mid",
+            "--ate-runs", "2", "--stop-runs", "2", "--circle-runs", "1", "--out", str(out)]  # fmt: skip
+    # short experiments: monkeypatching durations would hide the real code path, so use tiny batches
+    assert cli(args) == 0
+    for name in ("summary.md", "results.json", "ate.csv", "stop.csv", "ate_boxplot.png", "circle_paths.png"):
+        assert (out / name).is_file(), name
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["ate"]) == {"zero", "stand"}
+    summary = (out / "summary.md").read_text()
+    assert "| zero |" in summary and "Terrain definitions" in summary and "`high`" in summary
