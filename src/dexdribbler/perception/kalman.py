@@ -1,0 +1,88 @@
+"""The paper's neural-aided Kalman filter (Sec. "Kalman filter combining three models").
+
+State x = [p, v] (ball position and velocity in the plane, 4 values); constant-velocity model
+x_t = F x_{t-1} + w, F = [[I, dt I], [0, I]], w ~ N(0, Q), Q = diag(0.01, 0.01, 0.2, 0.2).
+Measurements m = [p_angle_cam1, p_angle_cam2, p_center_cam1, p_center_cam2, v_phi]
+(10 values: four position measurements, two cameras x two models, and the estimator's ball
+velocity), m = H x + noise, R = diag(0.01 x 8, 0.1, 0.1). P0 = 0.01 I, v0 = 0, p0 from the
+viewing-angle model of the more confident box. Missing detections (NaN) drop their rows of
+H, R and m; with every row missing the update is the prediction alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MEASUREMENTS = ("angle_cam1", "angle_cam2", "center_cam1", "center_cam2", "velocity")
+
+
+def measurement_matrix() -> np.ndarray:
+    """H (10 x 4): four position blocks [I 0] and one velocity block [0 I]."""
+    eye, zero = np.eye(2), np.zeros((2, 2))
+    return np.vstack([np.hstack([eye, zero])] * 4 + [np.hstack([zero, eye])])
+
+
+@dataclass
+class KalmanCfg:
+    """Noise settings (paper values).
+
+    Attributes:
+        process_noise: diagonal of Q (p_x, p_y, v_x, v_y).
+        measurement_noise: diagonal of R (8 position values, 2 velocity values).
+        initial_covariance: P0 = this x I.
+    """
+
+    process_noise: tuple[float, ...] = (0.01, 0.01, 0.2, 0.2)
+    measurement_noise: tuple[float, ...] = (0.01,) * 8 + (0.1, 0.1)
+    initial_covariance: float = 0.01
+
+
+@dataclass
+class BallKalmanFilter:
+    """One filter: ``initialize``, then ``step(measurement)`` every control period."""
+
+    dt_s: float
+    cfg: KalmanCfg = field(default_factory=KalmanCfg)
+
+    def __post_init__(self) -> None:
+        if self.dt_s <= 0:
+            raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
+        self.F = np.block([[np.eye(2), self.dt_s * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
+        self.Q = np.diag(self.cfg.process_noise)
+        self.H = measurement_matrix()
+        self.R = np.diag(self.cfg.measurement_noise)
+        self.x = np.zeros(4)
+        self.P = self.cfg.initial_covariance * np.eye(4)
+        self.initialized = False
+
+    def initialize(self, position_xy: np.ndarray) -> None:
+        """x0 = [p0, 0], P0 = 0.01 I."""
+        self.x = np.array([position_xy[0], position_xy[1], 0.0, 0.0])
+        self.P = self.cfg.initial_covariance * np.eye(4)
+        self.initialized = True
+
+    def predict(self) -> None:
+        self.x = self.F @ self.x
+        self.P = self.F @ self.P @ self.F.T + self.Q
+
+    def update(self, measurement: np.ndarray) -> None:
+        """Standard update with the available (finite) rows of the 10-value measurement."""
+        m = np.asarray(measurement, dtype=float)
+        rows = np.isfinite(m)
+        if not rows.any():
+            return
+        H, R, z = self.H[rows], self.R[np.ix_(rows, rows)], m[rows]
+        S = H @ self.P @ H.T + R
+        K = np.linalg.solve(S, H @ self.P).T  # P H^T S^-1 (S symmetric)
+        self.x = self.x + K @ (z - H @ self.x)
+        self.P = (np.eye(4) - K @ H) @ self.P
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Predict, then update; returns the state [p, v]."""
+        if not self.initialized:
+            raise RuntimeError("initialize the filter with a first position before stepping it")
+        self.predict()
+        self.update(measurement)
+        return self.x.copy()

@@ -1,0 +1,68 @@
+"""The two geometric measurement models (paper Sec. "Fusion of Perception result").
+
+The paper's formulas carry typos (y_min - y_min for the box height, (x_max - x_min) / 2 for
+the box centre); implemented here is the intended geometry:
+
+- Viewing-angle model: the ball's angular diameter is dtheta = sqrt(w h) / f (w, h: box
+  width and height in px, their geometric mean the ball's pixel diameter); its distance from
+  the camera centre D = D_ball / (2 sin(dtheta / 2)); the ball centre lies at D along the ray
+  through the box centre.
+- Projection-intersection model: the ray through the box centre, intersected with the
+  horizontal plane at ball-centre height (the ball rolls on the ground; the body's swing is
+  ignored).
+
+Boxes are (x_min, y_min, x_max, y_max) in px; positions come out in the body frame, given
+the camera's pose in the body frame (rotation R_bc with columns = camera axes in the body
+frame, and position t_bc).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dexdribbler.perception.camera import FisheyeCamera
+
+
+def box_center_and_size(box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre ((x_min + x_max) / 2, (y_min + y_max) / 2) and geometric-mean size sqrt(w h)."""
+    b = np.asarray(box, dtype=float)
+    center = np.stack([(b[..., 0] + b[..., 2]) / 2, (b[..., 1] + b[..., 3]) / 2], axis=-1)
+    size = np.sqrt(np.clip(b[..., 2] - b[..., 0], 0, None) * np.clip(b[..., 3] - b[..., 1], 0, None))
+    return center, size
+
+
+def viewing_angle_position(
+    box: np.ndarray, camera: FisheyeCamera, rot_bc: np.ndarray, pos_bc: np.ndarray, ball_diameter_m: float = 0.18
+) -> np.ndarray:
+    """Ball centre (..., 3) in the body frame from the box size (viewing-angle model)."""
+    center, size = box_center_and_size(box)
+    dtheta = camera.angle_of(size)
+    distance = ball_diameter_m / (2.0 * np.sin(np.clip(dtheta, 1e-6, None) / 2.0))
+    ray_cam = camera.unproject(center)
+    return pos_bc + (ray_cam * distance[..., None]) @ rot_bc.T
+
+
+def projection_intersection_position(
+    box: np.ndarray, camera: FisheyeCamera, rot_bc: np.ndarray, pos_bc: np.ndarray, ball_center_z_b: float
+) -> np.ndarray:
+    """Ball centre (..., 3) in the body frame: the box-centre ray meets the plane
+    z_b = ``ball_center_z_b`` (ball radius minus the body height). NaN where the ray does
+    not descend to that plane."""
+    center, _ = box_center_and_size(box)
+    ray_b = camera.unproject(center) @ rot_bc.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ball_center_z_b - pos_bc[2]) / ray_b[..., 2]
+    t = np.where(t > 0, t, np.nan)
+    return pos_bc + ray_b * t[..., None]
+
+
+def camera_rotation_from_mujoco_xyaxes(xyaxes: tuple[float, ...]) -> np.ndarray:
+    """R_bc (columns: OpenCV camera axes x right, y down, z forward, in the body frame) from
+    a MuJoCo camera's ``xyaxes`` (MuJoCo cameras: x right, y up, looking along -z)."""
+    x = np.asarray(xyaxes[:3], dtype=float)
+    y_up = np.asarray(xyaxes[3:], dtype=float)
+    x /= np.linalg.norm(x)
+    y_up = y_up - x * (x @ y_up)
+    y_up /= np.linalg.norm(y_up)
+    z_back = np.cross(x, y_up)
+    return np.stack([x, -y_up, -z_back], axis=1)
