@@ -67,11 +67,11 @@ def test_bad_input_is_rejected_before_any_work(tmp_path: Path) -> None:
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.slow
 def test_eval_all_writes_one_report(tmp_path: Path) -> None:
     out = tmp_path / "report"
     args = ["eval", "all", "--policies", "zero,stand", "--names", "zero,stand", "--terrains", "high", "mid",
             "--ate-runs", "2", "--stop-runs", "2", "--circle-runs", "1", "--out", str(out)]  # fmt: skip
-    # short experiments: monkeypatching durations would hide the real code path, so use tiny batches
     assert cli(args) == 0
     for name in ("summary.md", "results.json", "ate.csv", "stop.csv", "ate_boxplot.png", "circle_paths.png"):
         assert (out / name).is_file(), name

@@ -116,3 +116,20 @@ def test_bad_ranges_are_rejected_with_their_name() -> None:
 def test_privileged_order_is_the_released_one() -> None:
     assert DRParams.PRIVILEGED[:3] == ("motor_stiffness_scale", "motor_damping_scale", "joint_calibration_rad")
     assert DRParams.PRIVILEGED[-1] == "ball_drag"
+
+
+def test_ball_teleports_kicks_and_robot_pushes_fire_on_their_intervals() -> None:
+    still = {"ball_perturb_interval_s": 0.0, "ball_teleport_interval_s": 0.0, "push_interval_s": 1e9}
+    nominal = {k: (v, v) for k, v in (("ball_drag", 0.0),)}
+    base = World(WorldCfg(randomization=DomainRandCfg(**still, **nominal)), 8, seed=0, threads=1)
+    teleport = World(WorldCfg(randomization=DomainRandCfg(**{**still, "ball_teleport_interval_s": 0.02}, **nominal)),
+                     8, seed=0, threads=1)  # fmt: skip
+    push = World(WorldCfg(randomization=DomainRandCfg(**{**still, "push_interval_s": 0.02}, **nominal)),
+                 8, seed=0, threads=1)  # fmt: skip
+    for w in (base, teleport, push):
+        w.step(stand(w))  # step 1: nothing periodic yet (step count 0 before it)
+        w.step(stand(w))
+    jump = (teleport.ball_pos_w - base.ball_pos_w)[:, :2].norm(dim=1)
+    assert (jump > 1e-3).all() and (jump < 2 * 1.0 + 0.05).all()  # two teleports of at most 1 m
+    kick = (push.base_lin_vel_w - base.base_lin_vel_w)[:, :2].norm(dim=1)
+    assert (kick > 1e-3).all()

@@ -264,11 +264,12 @@ class World:
 
     def _unstable(self, expected_time: np.ndarray) -> np.ndarray:
         qpos, qvel = self.backend.qpos.numpy(), self.backend.qvel.numpy()
-        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-        bounded = np.abs(np.nan_to_num(qvel, nan=np.inf)).max(axis=1) <= self.cfg.max_abs_qvel
+        # NaN compares false and inf exceeds the bound: one reduction covers both for qvel
+        ok = np.abs(qvel).max(axis=1) <= self.cfg.max_abs_qvel
+        ok &= np.isfinite(qpos.sum(axis=1))
         # MuJoCo resets a diverging env itself (time back to 0): catch that too
-        in_time = np.abs(self.backend.sim_time.numpy() - expected_time) < 0.5 * self.cfg.physics.timestep_s
-        return np.flatnonzero(~(finite & bounded & in_time))
+        ok &= np.abs(self.backend.sim_time.numpy() - expected_time) < 0.5 * self.cfg.physics.timestep_s
+        return np.flatnonzero(~ok)
 
     def _modify_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         t = torch.as_tensor(ids)
@@ -288,45 +289,41 @@ class World:
         self.origin_offset_w[ids, :2] += shift[ids]
         self._modify_state(ids, new_qpos, self.backend.qvel.numpy()[ids].copy())
 
-    def _events(self, interval_s: float) -> np.ndarray:
-        """Envs whose Poisson event (mean interval ``interval_s``) fires this step."""
-        if interval_s <= 0 or not self.cfg.randomization.enabled:
-            return np.zeros(0, dtype=np.int64)
-        return np.flatnonzero(self.rng.random(self.num_envs) < self.control_dt_s / interval_s)
-
-    def _periodic(self, interval_s: float) -> np.ndarray:
+    def _periodic(self, interval_s: float, active: np.ndarray) -> np.ndarray:
+        """Mask of envs whose step count is a positive multiple of the interval."""
         every = max(1, round(interval_s / self.control_dt_s))
-        return np.flatnonzero((self.step_count > 0) & (self.step_count % every == 0))
+        return active & (self.step_count % every == 0)
 
     def _interval_events(self) -> None:
         dr, cfg = self.randomizer, self.cfg.randomization
         if not cfg.enabled:
             return
-        motors = np.flatnonzero((self.step_count > 0) & (self.step_count % cfg.motor_resample_interval_steps == 0))
+        active = self.step_count > 0
+        motors = np.flatnonzero(active & (self.step_count % cfg.motor_resample_interval_steps == 0))
         if len(motors):
             dr.sample(motors, ("motor_stiffness_scale", "motor_damping_scale", "joint_calibration_rad"))
             dr.apply_motors(self.backend, motors)
-        drag = self._periodic(cfg.drag_resample_interval_s)
+        drag = np.flatnonzero(self._periodic(cfg.drag_resample_interval_s, active))
         if len(drag):
             dr.sample(drag, ("ball_drag",))
             dr.apply_drag(self.backend, drag)
-        push, teleport, kick = (
-            self._periodic(cfg.push_interval_s),
-            self._events(cfg.ball_teleport_interval_s),
-            self._events(cfg.ball_perturb_interval_s),
-        )
-        ids = np.union1d(np.union1d(push, teleport), kick)
+        push = self._periodic(cfg.push_interval_s, active)
+        # Poisson events (mean intervals; 0 disables): one draw per env and event
+        rates = np.array([cfg.ball_teleport_interval_s, cfg.ball_perturb_interval_s])
+        prob = np.where(rates > 0, self.control_dt_s / np.where(rates > 0, rates, 1.0), 0.0)
+        teleport, kick = self.rng.random((2, self.num_envs)) < prob[:, None]
+        ids = np.flatnonzero(push | teleport | kick)
         if len(ids) == 0:
             return
         qpos, qvel = self.backend.qpos.numpy()[ids].copy(), self.backend.qvel.numpy()[ids].copy()
         b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
-        rows = np.isin(ids, push)
+        rows = push[ids]
         qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), cfg.robot_push_velocity_mps)
-        rows = np.isin(ids, teleport)
+        rows = teleport[ids]
         qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_teleport_m)
         ground = self.terrain.height_at(qpos[rows, c], qpos[rows, c + 1])
         qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self.cfg.ball.radius_m + ground + 0.005)
-        rows = np.isin(ids, kick)
+        rows = kick[ids]
         qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_perturb_velocity_mps)
         self._modify_state(ids, qpos, qvel)
 
