@@ -113,6 +113,8 @@ class TrainCfg:
         backend: physics backend.
         threads: physics threads (default: all cores).
         terrain: training terrain.
+        shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``
+            (to compare the shaping forms at the same seed and budget).
         resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG).
         log_dir: runs are written to ``log_dir/run_name``.
         run_name: default: ``<method>_seed<seed>``.
@@ -130,6 +132,7 @@ class TrainCfg:
     backend: str = "cpu"
     threads: int | None = None
     terrain: str = "flat"
+    shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
     log_dir: str = "runs"
     run_name: str | None = None
@@ -144,6 +147,8 @@ class TrainCfg:
         for name in ("num_envs", "iterations", "save_interval", "keep_last"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.shaping not in ("preset", "paper", "released", "off"):
+            raise ValueError(f"--shaping must be preset, paper, released or off, got {self.shaping!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"--device must be cpu, cuda or cuda:N, got {self.device!r}")
 
@@ -152,13 +157,16 @@ class TrainCfg:
         return self.run_name or f"{self.method}_seed{self.seed}"
 
 
-def env_cfg_for(method: str, terrain: str = "flat", base: DribbleEnvCfg | None = None) -> DribbleEnvCfg:
+def env_cfg_for(
+    method: str, terrain: str = "flat", base: DribbleEnvCfg | None = None, shaping: str = "preset"
+) -> DribbleEnvCfg:
     """The dribbling task of one method preset (everything else identical)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
-    shaping = ShapingCfg(mode="released") if method == "dexdribbler" else ShapingCfg(mode="off")
+    mode = ("released" if method == "dexdribbler" else "off") if shaping == "preset" else shaping
+    shaping_cfg = ShapingCfg(mode=mode)  # type: ignore[arg-type]
     targets = "reduced" if method == "dribblebot" else "full"
     observations = dataclasses.replace(base.observations, estimator_targets=targets)
     assert isinstance(observations, ObservationCfg)
-    return dataclasses.replace(base, shaping=shaping, observations=observations)
+    return dataclasses.replace(base, shaping=shaping_cfg, observations=observations)

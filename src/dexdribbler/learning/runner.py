@@ -107,7 +107,7 @@ class Trainer:
         torch.manual_seed(seed)
         np.random.seed(seed)
         self.env = DribbleEnv(
-            env_cfg_for(cfg.method, cfg.terrain), cfg.num_envs, seed=seed, backend=cfg.backend,
+            env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping), cfg.num_envs, seed=seed, backend=cfg.backend,
             threads=cfg.threads, device=cfg.device,
         )  # fmt: skip
         self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
