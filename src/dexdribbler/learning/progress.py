@@ -128,6 +128,16 @@ def write_curves(run_dir: Path, rows: list[dict[str, float]], cfg: Any) -> None:
     write_text_atomic(run_dir / "summary.md", "\n".join(lines) + "\n")
 
 
+def moving_average(values: list[float], window: int) -> list[float]:
+    """Trailing mean over the last ``window`` finite values (NaNs skipped)."""
+    out, recent = [], collections.deque(maxlen=window)
+    for v in values:
+        if not math.isnan(v):
+            recent.append(v)
+        out.append(sum(recent) / len(recent) if recent else float("nan"))
+    return out
+
+
 def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
     """Total reward, ball-velocity tracking reward, guidance error and ball error over env steps."""
     import matplotlib
@@ -143,8 +153,11 @@ def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
     )
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
     for ax, (key, title) in zip(axes.ravel(), panels, strict=True):
-        for name, rows in runs.items():
-            ax.plot([r["env_steps"] / 1e6 for r in rows], [r.get(key, float("nan")) for r in rows], label=name)
+        for k, (name, rows) in enumerate(runs.items()):
+            x = [r["env_steps"] / 1e6 for r in rows]
+            y = [r.get(key, float("nan")) for r in rows]
+            ax.plot(x, y, color=f"C{k}", alpha=0.25, lw=0.8)
+            ax.plot(x, moving_average(y, 15), color=f"C{k}", label=f"{name} (15-iteration mean)")
         ax.set_title(title)
         ax.set_xlabel("env steps (M)")
         ax.grid(alpha=0.3)
