@@ -3,10 +3,13 @@
 The paper's formulas carry typos (y_min - y_min for the box height, (x_max - x_min) / 2 for
 the box centre); implemented here is the intended geometry:
 
-- Viewing-angle model: the ball's angular diameter is dtheta = sqrt(w h) / f (w, h: box
-  width and height in px, their geometric mean the ball's pixel diameter); its distance from
-  the camera centre D = D_ball / (2 sin(dtheta / 2)); the ball centre lies at D along the ray
-  through the box centre.
+- Viewing-angle model: the ball's pixel diameter is the geometric mean sqrt(w h) of the box
+  sides; its angular diameter dtheta follows from it, its distance from the camera centre is
+  D = D_ball / (2 sin(dtheta / 2)), and the ball centre lies at D along the ray through the
+  box centre. In an equidistant fisheye a small angle maps to f px radially but to
+  f theta / sin(theta) px tangentially, so the geometric-mean size is
+  f dtheta sqrt(theta / sin theta); dividing that factor out (the paper's dtheta = sqrt(w h) / f
+  omits it) removes the distance bias near the image edge.
 - Projection-intersection model: the ray through the box centre, intersected with the
   horizontal plane at ball-centre height (the ball rolls on the ground; the body's swing is
   ignored).
@@ -36,7 +39,9 @@ def viewing_angle_position(
 ) -> np.ndarray:
     """Ball centre (..., 3) in the body frame from the box size (viewing-angle model)."""
     center, size = box_center_and_size(box)
-    dtheta = camera.angle_of(size)
+    theta = camera.angle_of(np.hypot(*(center - np.asarray(camera.principal_point)).T))
+    stretch = np.sqrt(np.where(theta > 1e-6, theta / np.sin(np.clip(theta, 1e-6, np.pi - 1e-6)), 1.0))
+    dtheta = camera.angle_of(size) / stretch
     distance = ball_diameter_m / (2.0 * np.sin(np.clip(dtheta, 1e-6, None) / 2.0))
     ray_cam = camera.unproject(center)
     return pos_bc + (ray_cam * distance[..., None]) @ rot_bc.T
