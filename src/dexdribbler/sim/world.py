@@ -36,7 +36,10 @@ class WorldCfg:
         randomization: the DR table.
         init_yaw_range_rad: initial base yaw is uniform in +-this.
         max_abs_qvel: an env whose generalised velocity exceeds this (rad/s or m/s), or
-            that holds a NaN, is reset and counted as unstable.
+            that holds a NaN, is reset and counted as unstable. High enough for a ball that
+            rolls away unchecked in an evaluation without terminations (a 3 deg ramp or
+            C_D < 0 for 40 s: up to about 20 m/s, 200 rad/s); diverging simulations reach
+            orders of magnitude more.
     """
 
     robot: str = "go1"
@@ -45,7 +48,7 @@ class WorldCfg:
     physics: PhysicsCfg = field(default_factory=PhysicsCfg)
     randomization: DomainRandCfg = field(default_factory=DomainRandCfg)
     init_yaw_range_rad: float = math.pi
-    max_abs_qvel: float = 200.0
+    max_abs_qvel: float = 1000.0
 
 
 def compile_scene(cfg: WorldCfg) -> tuple[RobotSpec, Terrain, mujoco.MjModel, SceneIndex]:
