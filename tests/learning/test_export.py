@@ -43,3 +43,18 @@ def test_onnx_matches_torch_and_carries_metadata(tmp_path: Path) -> None:
     assert meta["control_rate_hz"] == 50.0 and meta["kp_nm_per_rad"][0] == 20.0
     assert meta["observation_step_layout"][0] == ["projected_gravity_b", 0, 3]
     assert meta["history_length"] == 25 and meta["method"] == "dexdribbler"
+
+
+def test_exported_policy_runs_in_the_evaluation_suite(tmp_path: Path) -> None:
+    from dexdribbler.eval.common import resolve_policy_spec
+    from dexdribbler.eval.experiments import run_ate
+
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=1), quiet=True)
+    trainer.learn()
+    out = tmp_path / "policy.onnx"
+    cli(["export", "--checkpoint", str(trainer.run_dir / "last.pt"), "--out", str(out)])
+    spec = resolve_policy_spec(str(out))
+    assert spec.method == "dexdribbler"
+    onnx_result = run_ate(spec, "high", 2, 0, duration_s=0.2, interval_s=0.1)
+    torch_result = run_ate(resolve_policy_spec(str(trainer.run_dir / "last.pt")), "high", 2, 0, 0.2, 0.1)
+    np.testing.assert_allclose(onnx_result["ate_mps"], torch_result["ate_mps"], atol=1e-4)

@@ -96,8 +96,13 @@ def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
     if spec.source in SCRIPTED:
         return scripted_policy(spec.source, env, seed=seed)
     if spec.source.endswith(".onnx"):
+        import onnx
         import onnxruntime as ort
 
+        meta = {p.key: json.loads(p.value) for p in onnx.load(spec.source).metadata_props}
+        expected = [[n, sl.start, sl.stop] for n, sl in env.observation_layout()["policy_step"]]
+        if meta["observation_step_layout"] != expected or meta["history_length"] != env.cfg.observations.history_length:
+            raise ValueError(f"ONNX policy {spec.source!r} was exported for another observation layout than this env")
         session = ort.InferenceSession(spec.source, providers=["CPUExecutionProvider"])
 
         def onnx_policy(obs: TensorDict) -> torch.Tensor:
