@@ -42,3 +42,14 @@ def test_scripted_policies() -> None:
     assert random.abs().max() <= 1.0 and random.std() > 0.3
     with pytest.raises(ValueError, match="unknown scripted policy 'dance'"):
         scripted_policy("dance", env)
+
+
+def test_play_a_checkpoint_of_any_preset(tmp_path: Path) -> None:
+    from dexdribbler.learning.runner import Trainer
+    from tests.learning.helpers import tiny_cfg
+
+    trainer = Trainer(tiny_cfg(tmp_path, method="dribblebot", iterations=1), quiet=True)
+    trainer.learn()
+    out = tmp_path / "dribblebot.mp4"
+    cfg = PlayCfg(checkpoint=str(trainer.run_dir / "last.pt"), seconds=0.1, video=str(out), width=64, height=48)
+    assert run_play(cfg) == out and out.stat().st_size > 0

@@ -108,6 +108,11 @@ def run_play(cfg: PlayCfg) -> Path | None:
     from dexdribbler.tasks.env import DribbleEnv
 
     env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
+    if cfg.checkpoint:  # the env of the checkpoint's method (its estimator targets)
+        from dexdribbler.learning.checkpoint import load_checkpoint
+        from dexdribbler.learning.config import env_cfg_for
+
+        env_cfg = env_cfg_for(load_checkpoint(cfg.checkpoint)["train_cfg"]["method"], cfg.terrain)
     env = DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
     policy = _load_policy(cfg, env)
     data = mujoco.MjData(env.world.model)
