@@ -146,7 +146,7 @@ def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     panels = (
-        ("mean_episode_reward", "mean episode reward (shaped)"),
+        ("mean_episode_reward", "mean episode return (shaped where the preset shapes)"),
         ("ball_vel_tracking_reward", "ball-velocity tracking reward / s"),
         ("guidance_vel_error_mps", "guidance error |v - v_ref| (m/s)"),
         ("ball_vel_error_mps", "ball tracking error |c - v_ball| (m/s)"),
