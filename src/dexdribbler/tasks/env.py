@@ -355,6 +355,10 @@ class DribbleEnv(VecEnv):
         self.episode_sums[ids] = 0.0
         rate = self.world.randomizer.params.camera_frame_rate[:, 0]
         self.frame_rate.copy_(torch.from_numpy(rate))
+        self._fill_ball_buffers(ids, s)
+
+    def _fill_ball_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
+        """Every lag slot and the observed ball of ``ids`` = the ball's state now."""
         current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)[ids]
         self.ball_history_b[ids] = current[:, None].expand(-1, self.ball_history_b.shape[1], -1)
         self.ball_observed_b[ids] = ball_pos_in_body(current[:, :3])
@@ -374,9 +378,7 @@ class DribbleEnv(VecEnv):
         observation (after an external edit of the world state, e.g. by an experiment)."""
         s = read_snapshot(self.world, self.device)
         ids = torch.arange(self.num_envs, device=self.device)
-        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)
-        self.ball_history_b.copy_(current[:, None].expand(-1, self.ball_history_b.shape[1], -1))
-        self.ball_observed_b.copy_(ball_pos_in_body(current[:, :3]))
+        self._fill_ball_buffers(ids, s)
         saved = self.episode_length_buf.clone()
         self.episode_length_buf[ids] = 0
         self._observations(s, add_to_history=False)
