@@ -68,11 +68,11 @@ def _add_markers(scene: object, env: object) -> None:
     import mujoco
 
     state = env.guidance_state  # type: ignore[attr-defined]
-    base = env.world.base_pos_w[0].numpy()  # type: ignore[attr-defined]
-    ball = env.world.ball_pos_w[0].numpy()  # type: ignore[attr-defined]
-    arrows = [(ball, env.command_w[0].numpy(), (0.1, 0.9, 0.1, 1.0))]  # type: ignore[attr-defined]
+    base = env.world.base_pos_w[0].cpu().numpy()  # type: ignore[attr-defined]
+    ball = env.world.ball_pos_w[0].cpu().numpy()  # type: ignore[attr-defined]
+    arrows = [(ball, env.command_w[0].cpu().numpy(), (0.1, 0.9, 0.1, 1.0))]  # type: ignore[attr-defined]
     if state:
-        arrows.append((base, state["v_ref_w"][0].numpy(), (1.0, 0.55, 0.0, 1.0)))
+        arrows.append((base, state["v_ref_w"][0].cpu().numpy(), (1.0, 0.55, 0.0, 1.0)))
     for origin, vec, rgba in arrows:
         if scene.ngeom >= scene.maxgeom or np.linalg.norm(vec) < 1e-3:  # type: ignore[attr-defined]
             continue
@@ -120,8 +120,8 @@ def run_play(cfg: PlayCfg) -> Path | None:
     obs = env.get_observations()
 
     def sync() -> None:
-        data.qpos[:] = env.world.backend.qpos[0].numpy()
-        data.qvel[:] = env.world.backend.qvel[0].numpy()
+        data.qpos[:] = env.world.backend.qpos[0].cpu().numpy()
+        data.qvel[:] = env.world.backend.qvel[0].cpu().numpy()
         mujoco.mj_forward(env.world.model, data)
 
     def step() -> None:

@@ -10,20 +10,28 @@ from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import World, WorldCfg
 
 
-def quiet_world(num_envs: int, terrain: str = "flat", seed: int = 0, **world_kwargs: object) -> World:
+def quiet_world(
+    num_envs: int,
+    terrain: str = "flat",
+    seed: int = 0,
+    backend: str = "cpu",
+    backend_device: str | None = None,
+    **world_kwargs: object,
+) -> World:
     """A world without randomisation or random events (nominal parameters)."""
     cfg = WorldCfg(
         terrain=TerrainCfg(name=terrain),
         randomization=DomainRandCfg(enabled=False),
         **world_kwargs,  # type: ignore[arg-type]
     )
-    return World(cfg, num_envs, seed=seed, threads=1)
+    return World(cfg, num_envs, seed=seed, threads=1, backend=backend, backend_device=backend_device)
 
 
 def place_ball(world: World, pos_xy: np.ndarray, vel_xy: np.ndarray) -> None:
     """Put each env's ball at ``pos_xy`` on the ground, rolling without slipping at ``vel_xy``."""
     idx, r = world.index, world.cfg.ball.radius_m
-    qpos, qvel = world.backend.qpos.numpy().copy(), world.backend.qvel.numpy().copy()
+    qpos = world.backend.qpos.cpu().numpy().astype(np.float64)
+    qvel = world.backend.qvel.cpu().numpy().astype(np.float64)
     c, v = idx.ball_qpos.start, idx.ball_qvel.start
     qpos[:, c : c + 2] = pos_xy
     qpos[:, c + 2] = r + world.terrain.height_at(pos_xy[:, 0], pos_xy[:, 1])

@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 import numpy as np
 import torch
@@ -44,7 +45,7 @@ class BenchSimCfg:
         threads: physics threads (default: all cores).
         seconds: total measuring time, split between the two loops.
         terrain: terrain name.
-        backend: physics backend.
+        backend: physics backend (cpu: MuJoCo C on ``threads`` cores; warp: MuJoCo Warp on the GPU).
         seed: seed of the world and the targets.
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
         task: measure the full dribbling-task step instead of the world step.
@@ -55,7 +56,7 @@ class BenchSimCfg:
     threads: int | None = None
     seconds: float = 10.0
     terrain: str = "flat"
-    backend: str = "cpu"
+    backend: Literal["cpu", "warp"] = "cpu"
     seed: int = 0
     blocks: int = 10
     task: bool = False
@@ -96,16 +97,21 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         from dexdribbler.tasks.config import DribbleEnvCfg
         from dexdribbler.tasks.env import DribbleEnv
 
+        device = "cuda" if cfg.backend == "warp" else "cpu"  # the task's tensors live beside the physics
         env = DribbleEnv(
-            DribbleEnvCfg(world=world_cfg), cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads
-        )
+            DribbleEnvCfg(world=world_cfg), cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads,
+            device=device,
+        )  # fmt: skip
         world = env.world
-        actions = [0.5 * torch.randn(cfg.num_envs, env.num_actions, generator=gen) for _ in range(8)]
+        actions = [0.5 * torch.randn(cfg.num_envs, env.num_actions, generator=gen).to(device) for _ in range(8)]
     else:
         world = World(world_cfg, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads)
     substeps = world.cfg.physics.substeps
     default = torch.as_tensor(world.robot.default_joint_pos_rad, dtype=torch.float64)
-    targets = [default + 0.25 * torch.randn(cfg.num_envs, world.robot.num_joints, generator=gen) for _ in range(8)]
+    targets = [
+        (default + 0.25 * torch.randn(cfg.num_envs, world.robot.num_joints, generator=gen)).to(world.device)
+        for _ in range(8)
+    ]
     block_s = cfg.seconds / (2 * cfg.blocks)
     rates: dict[str, list[float]] = {"raw": [], "full": []}
 
@@ -131,6 +137,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
                 while time.perf_counter() - start < block_s:
                     fn(n)
                     n += 1
+                world.backend.synchronize()
                 rates[name].append(n * cfg.num_envs / (time.perf_counter() - start))
     world.close()
     # each block pair ran back to back: the median of their ratios is robust to the

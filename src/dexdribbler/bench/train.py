@@ -12,6 +12,7 @@ import json
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Literal
 
 from dexdribbler.learning.config import PPOCfg, TrainCfg, cpu_ppo
 
@@ -26,7 +27,7 @@ class BenchTrainCfg:
         iterations: measured iterations (after one warm-up iteration).
         threads: physics threads (default: all cores).
         device: network device.
-        backend: physics backend.
+        backend: physics backend (cpu or warp; warp needs ``--device cuda``).
         ppo: PPO settings (default: the CPU profile).
         json: print one JSON object.
     """
@@ -36,7 +37,7 @@ class BenchTrainCfg:
     iterations: int = 3
     threads: int | None = None
     device: str = "cpu"
-    backend: str = "cpu"
+    backend: Literal["cpu", "warp"] = "cpu"
     ppo: PPOCfg = field(default_factory=cpu_ppo)
     json: bool = False
 

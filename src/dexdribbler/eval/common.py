@@ -25,6 +25,7 @@ from tensordict import TensorDict
 
 from dexdribbler.learning.config import METHODS, env_cfg_for
 from dexdribbler.policies import SCRIPTED, scripted_policy
+from dexdribbler.sim.backend import BACKENDS
 from dexdribbler.sim.terrains import TerrainCfg, available_terrains
 from dexdribbler.tasks.commands import CommandCfg
 from dexdribbler.tasks.env import DribbleEnv
@@ -37,17 +38,22 @@ PAPER_TERRAINS = ("low", "mid", "high", "ramp", "gravel")
 
 @dataclass
 class PolicySpec:
-    """A policy to evaluate: its name in reports, where it comes from, its method."""
+    """A policy to evaluate: its name in reports, where it comes from, its method, and the
+    physics backend it is evaluated on (``warp``: MuJoCo Warp on the GPU, task and policy on
+    the CPU)."""
 
     name: str
     source: str
     method: str
+    backend: str = "cpu"
 
 
-def resolve_policy_spec(source: str, name: str | None = None) -> PolicySpec:
+def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cpu") -> PolicySpec:
     """Check a policy argument before any work: scripted name, checkpoint or ONNX file."""
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
     if source in SCRIPTED:
-        return PolicySpec(name or source, source, "dexdribbler")
+        return PolicySpec(name or source, source, "dexdribbler", backend)
     path = Path(source)
     if not path.is_file():
         raise ValueError(f"policy {source!r} is neither a scripted policy {list(SCRIPTED)} nor an existing file")
@@ -57,14 +63,14 @@ def resolve_policy_spec(source: str, name: str | None = None) -> PolicySpec:
         meta = {p.key: json.loads(p.value) for p in onnx.load(str(path)).metadata_props}
         if meta.get("format") != "dexdribbler-policy-1":
             raise ValueError(f"{source!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
-        return PolicySpec(name or path.stem, source, meta["method"])
+        return PolicySpec(name or path.stem, source, meta["method"], backend)
     from dexdribbler.learning.checkpoint import load_checkpoint
 
     state = load_checkpoint(path)
     method = state["train_cfg"]["method"]
     if method not in METHODS:
         raise ValueError(f"checkpoint {source!r} has an unknown method {method!r}")
-    return PolicySpec(name or f"{method}:{path.parent.name}/{path.stem}", source, method)
+    return PolicySpec(name or f"{method}:{path.parent.name}/{path.stem}", source, method, backend)
 
 
 def check_terrains(terrains: list[str]) -> None:
@@ -89,7 +95,7 @@ def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, dura
         episode_length_s=duration_s + 1.0,
         commands=CommandCfg(resample_interval_s=duration_s + 1.0),
     )
-    return DribbleEnv(cfg, num_envs, seed=seed, threads=None)
+    return DribbleEnv(cfg, num_envs, seed=seed, threads=None, backend=spec.backend)
 
 
 def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
@@ -150,10 +156,10 @@ def rollout(
             obs, _, _, _ = env.step(actions)
         w = env.world
         records["command_w"].append(env.command_w.cpu().numpy().copy())
-        records["ball_pos_w"].append(w.ball_pos_w.numpy()[:, :2].copy())
-        records["ball_vel_w"].append(w.ball_vel_w.numpy()[:, :2].copy())
-        records["base_pos_w"].append(w.base_pos_w.numpy()[:, :2].copy())
-        fallen.append((w.body_contact_force[:, idx.cpu()] > 1.0).any(dim=1).numpy())
+        records["ball_pos_w"].append(w.ball_pos_w.cpu().numpy()[:, :2].copy())
+        records["ball_vel_w"].append(w.ball_vel_w.cpu().numpy()[:, :2].copy())
+        records["base_pos_w"].append(w.base_pos_w.cpu().numpy()[:, :2].copy())
+        fallen.append((w.body_contact_force[:, idx.cpu()] > 1.0).any(dim=1).cpu().numpy())
         if progress and (t + 1) % max(1, steps // 10) == 0:
             rate = (t + 1) / (time.perf_counter() - start)
             eta = (steps - t - 1) / rate
@@ -192,4 +198,4 @@ def set_ball_ahead(env: DribbleEnv, distance_m: float, speed_mps: float = 0.0) -
     qvel[:, v : v + 2] = speed_mps * heading
     qvel[:, v + 3], qvel[:, v + 4] = -qvel[:, v + 1] / radius, qvel[:, v] / radius  # rolling
     w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
-    return heading.float()
+    return heading.float().cpu()

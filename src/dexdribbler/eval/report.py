@@ -8,6 +8,7 @@ import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -22,12 +23,12 @@ def _positive(name: str, value: int) -> None:
         raise ValueError(f"--{name} must be > 0, got {value}")
 
 
-def _specs(policies: str, names: str | None) -> list[PolicySpec]:
+def _specs(policies: str, names: str | None, backend: str = "cpu") -> list[PolicySpec]:
     sources = [p for p in policies.split(",") if p]
     labels = names.split(",") if names else [None] * len(sources)
     if len(labels) != len(sources):
         raise ValueError(f"--names has {len(labels)} entries for {len(sources)} policies")
-    return [resolve_policy_spec(s, n) for s, n in zip(sources, labels, strict=True)]
+    return [resolve_policy_spec(s, n, backend) for s, n in zip(sources, labels, strict=True)]
 
 
 def _plt():
@@ -156,6 +157,7 @@ class EvalAteCfg:
         num_runs: runs per terrain (paper: 1000), all in one batch.
         seed: seed of initial states, DR and commands (the same for every policy).
         out: report folder.
+        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
     policy: str = "zero"
@@ -164,6 +166,7 @@ class EvalAteCfg:
     num_runs: int = 1000
     seed: int = 0
     out: str = "eval_report"
+    backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass
@@ -178,6 +181,7 @@ class EvalCircleCfg:
         laps: laps of the circle.
         seed: seed.
         out: report folder.
+        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
     policy: str = "zero"
@@ -187,6 +191,7 @@ class EvalCircleCfg:
     laps: float = 1.0
     seed: int = 0
     out: str = "eval_report"
+    backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass
@@ -200,6 +205,7 @@ class EvalStopCfg:
         num_runs: runs per terrain.
         seed: seed.
         out: report folder.
+        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
     policy: str = "zero"
@@ -208,6 +214,7 @@ class EvalStopCfg:
     num_runs: int = 100
     seed: int = 0
     out: str = "eval_report"
+    backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass
@@ -239,6 +246,7 @@ class EvalAllCfg:
         runs: training run folders for the learning curves (optional).
         seed: seed.
         out: report folder.
+        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
     policies: str = "zero,stand"
@@ -250,6 +258,7 @@ class EvalAllCfg:
     runs: tuple[str, ...] = field(default_factory=tuple)
     seed: int = 0
     out: str = "eval_report"
+    backend: Literal["cpu", "warp"] = "cpu"
 
 
 def _cmd(cfg: object) -> str:
@@ -259,7 +268,7 @@ def _cmd(cfg: object) -> str:
 def eval_ate(cfg: EvalAteCfg) -> dict:
     _positive("num-runs", cfg.num_runs)
     check_terrains(list(cfg.terrains))
-    specs = [resolve_policy_spec(cfg.policy, cfg.name)]
+    specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
     out = Path(cfg.out)
     ate = ate_report(specs, list(cfg.terrains), cfg.num_runs, cfg.seed, out)
     write_json_atomic(out / "ate.json", ate)
@@ -271,7 +280,7 @@ def eval_circle(cfg: EvalCircleCfg) -> dict:
     _positive("num-runs", cfg.num_runs)
     if cfg.laps <= 0:
         raise ValueError(f"--laps must be > 0, got {cfg.laps}")
-    specs = [resolve_policy_spec(cfg.policy, cfg.name)]
+    specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
     out = Path(cfg.out)
     circle = circle_report(specs, list(cfg.drags), cfg.num_runs, cfg.seed, cfg.laps, out)
     write_json_atomic(out / "circle.json", circle)
@@ -281,7 +290,7 @@ def eval_circle(cfg: EvalCircleCfg) -> dict:
 def eval_stop(cfg: EvalStopCfg) -> dict:
     _positive("num-runs", cfg.num_runs)
     check_terrains(list(cfg.terrains))
-    specs = [resolve_policy_spec(cfg.policy, cfg.name)]
+    specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
     out = Path(cfg.out)
     stop = stop_report(specs, list(cfg.terrains), cfg.num_runs, cfg.seed, out)
     write_json_atomic(out / "stop.json", stop)
@@ -313,7 +322,7 @@ def eval_all(cfg: EvalAllCfg) -> dict:
     for name, value in (("ate-runs", cfg.ate_runs), ("stop-runs", cfg.stop_runs), ("circle-runs", cfg.circle_runs)):
         _positive(name, value)
     check_terrains(list(cfg.terrains))
-    specs = _specs(cfg.policies, cfg.names)
+    specs = _specs(cfg.policies, cfg.names, cfg.backend)
     for run in cfg.runs:
         if not (Path(run) / "curves.csv").is_file():
             raise ValueError(f"run folder {run!r} has no curves.csv")

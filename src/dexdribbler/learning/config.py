@@ -110,7 +110,8 @@ class TrainCfg:
         iterations: PPO iterations (each ``num_steps_per_env`` x ``num_envs`` env steps).
         seed: seed of envs, networks and sampling.
         device: torch device of the networks (cpu or cuda).
-        backend: physics backend.
+        backend: physics backend: cpu (MuJoCo C on all cores) or warp (MuJoCo Warp on the
+            training device's GPU; needs ``--device cuda`` and the ``warp`` extra).
         threads: physics threads (default: all cores).
         terrain: training terrain.
         shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``
@@ -129,7 +130,7 @@ class TrainCfg:
     iterations: int = 200
     seed: int = 0
     device: str = "cpu"
-    backend: str = "cpu"
+    backend: Literal["cpu", "warp"] = "cpu"
     threads: int | None = None
     terrain: str = "flat"
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
@@ -149,6 +150,8 @@ class TrainCfg:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
         if self.shaping not in ("preset", "paper", "released", "off"):
             raise ValueError(f"--shaping must be preset, paper, released or off, got {self.shaping!r}")
+        if self.backend not in ("cpu", "warp"):
+            raise ValueError(f"--backend must be cpu or warp, got {self.backend!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"--device must be cpu, cuda or cuda:N, got {self.device!r}")
 

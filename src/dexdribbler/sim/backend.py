@@ -82,6 +82,19 @@ class Backend(ABC):
     def step(self, ctrl: torch.Tensor, substeps: int) -> None:
         """Advance every env by ``substeps`` physics steps holding ``ctrl`` (num_envs, nu)."""
 
+    @abstractmethod
+    def raw_step(self, substeps: int) -> None:
+        """Plain batched stepping with the last controls and nothing else (benchmarks)."""
+
+    @property
+    def invalid(self) -> torch.Tensor | None:
+        """(num_envs,) bool of envs the engine itself flagged in the last step (e.g. buffer
+        overflows), or None where the engine flags nothing; the world resets them."""
+        return None
+
+    def synchronize(self) -> None:  # noqa: B027 - optional hook
+        """Wait for queued device work (timing on asynchronous devices)."""
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release threads or device memory."""
 
@@ -92,12 +105,34 @@ class Backend(ABC):
         self.close()
 
 
-def make_backend(name: str, model: mujoco.MjModel, num_envs: int, threads: int | None = None) -> Backend:
-    """Create a backend by name (``cpu``; ``warp`` where the GPU backend is installed)."""
+BACKENDS: tuple[str, ...] = ("cpu", "warp")
+
+
+def make_backend(
+    name: str,
+    model: mujoco.MjModel,
+    num_envs: int,
+    threads: int | None = None,
+    device: str | None = None,
+) -> Backend:
+    """Create a backend by name.
+
+    Args:
+        name: ``cpu`` (MuJoCo's C engine on ``threads`` cores) or ``warp`` (MuJoCo Warp; the
+            ``warp`` extra).
+        device: the warp backend's Warp device (default ``cuda``; ``cpu`` runs Warp's CPU
+            device, for tests). The cpu backend accepts only None or ``cpu``.
+    """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     if name == "cpu":
+        if device not in (None, "cpu"):
+            raise ValueError(f"the cpu backend runs on the CPU only, got device {device!r}; use --backend warp")
         from dexdribbler.sim.cpu_backend import CpuBackend
 
         return CpuBackend(model, num_envs, threads=threads)
-    raise ValueError(f"unknown backend {name!r}; available: ['cpu']")
+    if name == "warp":
+        from dexdribbler.sim.warp_backend import WarpBackend, WarpCfg
+
+        return WarpBackend(model, num_envs, WarpCfg(device=device or "cuda"))
+    raise ValueError(f"unknown backend {name!r}; available: {list(BACKENDS)}")

@@ -82,11 +82,12 @@ class World:
         seed: int = 0,
         backend: str = "cpu",
         threads: int | None = None,
+        backend_device: str | None = None,
     ) -> None:
         self.cfg = cfg
         self.num_envs = num_envs
         self.robot, self.terrain, self.model, self.index = compile_scene(cfg)
-        self.backend: Backend = make_backend(backend, self.model, num_envs, threads=threads)
+        self.backend: Backend = make_backend(backend, self.model, num_envs, threads=threads, device=backend_device)
         self.device = self.backend.device
         self.rng = np.random.default_rng(seed)
         self.randomizer = DomainRandomizer(
@@ -101,7 +102,9 @@ class World:
         """Envs reset because of NaN or exploding state, since construction."""
         self.last_unstable = np.zeros(0, dtype=np.int64)
         self._default_qpos = torch.as_tensor(self.robot.default_joint_pos_rad, dtype=torch.float64)
-        self._offset_t = torch.from_numpy(self.origin_offset_w)
+        self._offset_t = torch.from_numpy(self.origin_offset_w).to(self.device)
+        self._gravity_dir_w = torch.tensor(self.model.opt.gravity / np.linalg.norm(self.model.opt.gravity))
+        self._gravity_dir_w = self._gravity_dir_w.to(self.device)
         self.reset()
 
     # ------------------------------------------------------------------ state views
@@ -128,9 +131,8 @@ class World:
 
     @property
     def projected_gravity_b(self) -> torch.Tensor:
-        gravity_w = torch.tensor(self.model.opt.gravity, dtype=torch.float64)
-        gravity_w = (gravity_w / gravity_w.norm()).expand(self.num_envs, 3)
-        return quat_rotate_inverse(self.base_quat_w, gravity_w)
+        quat_w = self.base_quat_w
+        return quat_rotate_inverse(quat_w, self._gravity_dir_w.to(quat_w.dtype).expand(self.num_envs, 3))
 
     @property
     def joint_pos(self) -> torch.Tensor:
@@ -172,9 +174,10 @@ class World:
     def ground_height_at_base(self) -> torch.Tensor:
         """(N,) terrain height under the base (m)."""
         if self.terrain.period_m is None and self.terrain.name != "gravel":
-            return torch.zeros(self.num_envs, dtype=torch.float64)
-        xy = self.backend.qpos.numpy()[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
-        return torch.from_numpy(np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64))
+            return torch.zeros(self.num_envs, dtype=torch.float64, device=self.device)
+        xy = _host(self.backend.qpos)[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
+        heights = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
+        return torch.from_numpy(heights).to(self.device)
 
     @property
     def foot_contact_force_w(self) -> torch.Tensor:
@@ -209,6 +212,7 @@ class World:
         self.randomizer.apply(self.backend, ids)
         self.step_count[ids] = 0
         self.origin_offset_w[ids] = 0.0
+        self._sync_offset()
         qpos, qvel = self.initial_state(ids)
         self.backend.set_state(torch.as_tensor(ids), qpos, qvel)
 
@@ -252,8 +256,9 @@ class World:
         Returns the ids of envs that were unstable and have been reset.
         """
         self._interval_events()
-        targets = joint_targets_rad.to(torch.float64) + torch.from_numpy(self.randomizer.params.joint_calibration_rad)
-        expected_time = self.backend.sim_time.numpy() + self.cfg.physics.substeps * self.cfg.physics.timestep_s
+        calibration = torch.from_numpy(self.randomizer.params.joint_calibration_rad).to(self.device)
+        targets = joint_targets_rad.to(self.device, torch.float64) + calibration
+        expected_time = self.backend.sim_time + self.cfg.physics.substeps * self.cfg.physics.timestep_s
         self.backend.step(targets, self.cfg.physics.substeps)
         self.step_count += 1
         bad = self._unstable(expected_time)
@@ -265,32 +270,40 @@ class World:
             self._wrap(self.terrain.period_m)
         return bad
 
-    def _unstable(self, expected_time: np.ndarray) -> np.ndarray:
-        qpos, qvel = self.backend.qpos.numpy(), self.backend.qvel.numpy()
+    def _unstable(self, expected_time: torch.Tensor) -> np.ndarray:
+        b = self.backend
         # NaN compares false and inf exceeds the bound: one reduction covers both for qvel
-        ok = np.abs(qvel).max(axis=1) <= self.cfg.max_abs_qvel
-        ok &= np.isfinite(qpos.sum(axis=1))
+        ok = b.qvel.abs().amax(dim=1) <= self.cfg.max_abs_qvel
+        ok &= torch.isfinite(b.qpos.sum(dim=1))
         # MuJoCo resets a diverging env itself (time back to 0): catch that too
-        ok &= np.abs(self.backend.sim_time.numpy() - expected_time) < 0.5 * self.cfg.physics.timestep_s
-        return np.flatnonzero(~ok)
+        ok &= (b.sim_time - expected_time).abs() < 0.5 * self.cfg.physics.timestep_s
+        invalid = b.invalid
+        if invalid is not None:
+            ok &= ~invalid
+        return torch.nonzero(~ok).flatten().cpu().numpy()
+
+    def _sync_offset(self) -> None:
+        if self._offset_t.device.type != "cpu":  # on the CPU the tensor shares the array's memory
+            self._offset_t.copy_(torch.from_numpy(self.origin_offset_w))
 
     def _modify_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         t = torch.as_tensor(ids)
-        self.backend.set_state(t, torch.from_numpy(qpos), torch.from_numpy(qvel), time=self.backend.sim_time[t].clone())
+        time = self.backend.sim_time[t.to(self.device)].clone()
+        self.backend.set_state(t, torch.from_numpy(qpos), torch.from_numpy(qvel), time=time)
 
     def _wrap(self, period: float) -> None:
         """Shift robot and ball back by whole periods once the robot leaves the centre one."""
         b, c = self.index.base_qpos.start, self.index.ball_qpos.start
-        qpos = self.backend.qpos.numpy()
-        shift = period * np.round(qpos[:, b : b + 2] / period)
+        shift = period * np.round(_host(self.backend.qpos[:, b : b + 2]) / period)
         ids = np.flatnonzero(np.any(shift != 0, axis=1))
         if len(ids) == 0:
             return
-        new_qpos = qpos[ids].copy()
+        new_qpos = _host_rows(self.backend.qpos, ids)
         new_qpos[:, b : b + 2] -= shift[ids]
         new_qpos[:, c : c + 2] -= shift[ids]
         self.origin_offset_w[ids, :2] += shift[ids]
-        self._modify_state(ids, new_qpos, self.backend.qvel.numpy()[ids].copy())
+        self._sync_offset()
+        self._modify_state(ids, new_qpos, _host_rows(self.backend.qvel, ids))
 
     def _periodic(self, interval_s: float, active: np.ndarray) -> np.ndarray:
         """Mask of envs whose step count is a positive multiple of the interval."""
@@ -318,7 +331,7 @@ class World:
         ids = np.flatnonzero(push | teleport | kick)
         if len(ids) == 0:
             return
-        qpos, qvel = self.backend.qpos.numpy()[ids].copy(), self.backend.qvel.numpy()[ids].copy()
+        qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
         b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
         rows = push[ids]
         qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), cfg.robot_push_velocity_mps)
@@ -332,6 +345,18 @@ class World:
 
     def close(self) -> None:
         self.backend.close()
+
+
+def _host(tensor: torch.Tensor) -> np.ndarray:
+    """A numpy view (CPU) or copy (GPU) of a backend tensor, in float64."""
+    return tensor.detach().cpu().numpy().astype(np.float64, copy=False)
+
+
+def _host_rows(tensor: torch.Tensor, ids: np.ndarray) -> np.ndarray:
+    """A float64 numpy copy of rows ``ids`` of a backend tensor (only those rows leave a GPU)."""
+    if tensor.device.type == "cpu":
+        return tensor.numpy()[ids].astype(np.float64)
+    return _host(tensor[torch.as_tensor(ids, device=tensor.device)])
 
 
 def _random_planar(rng: np.random.Generator, n: int, magnitude: tuple[float, float]) -> np.ndarray:

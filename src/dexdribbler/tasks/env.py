@@ -45,11 +45,16 @@ class DribbleEnv(VecEnv):
         backend: str = "cpu",
         threads: int | None = None,
         device: str = "cpu",
+        backend_device: str | None = None,
     ) -> None:
         self.cfg = cfg
         self.num_envs = num_envs
         self.device = torch.device(device)
-        self.world = World(cfg.world, num_envs, seed=seed, backend=backend, threads=threads)
+        if backend == "warp" and backend_device is None:  # the GPU of this process (one per torchrun rank)
+            backend_device = device if self.device.type == "cuda" else "cuda"
+        self.world = World(
+            cfg.world, num_envs, seed=seed, backend=backend, threads=threads, backend_device=backend_device
+        )
         self.robot = self.world.robot
         self.dt_s = self.world.control_dt_s
         self.num_actions = self.robot.num_joints
@@ -127,7 +132,7 @@ class DribbleEnv(VecEnv):
         actions = actions.to(self.device, torch.float32).clamp(-cfg.actions.clip, cfg.actions.clip)
         applied = self.last_action if cfg.observations.action_lag_steps else actions
         target = (self.default_joint_pos + self.action_scale * applied).clamp(self.joint_low, self.joint_high)
-        unstable_np = self.world.step(target.to("cpu", torch.float64))
+        unstable_np = self.world.step(target.to(self.world.device, torch.float64))
         self.episode_length_buf += 1
         s = read_snapshot(self.world, self.device)
         self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
