@@ -103,8 +103,9 @@ class World:
         self.last_unstable = np.zeros(0, dtype=np.int64)
         self._default_qpos = torch.as_tensor(self.robot.default_joint_pos_rad, dtype=torch.float64)
         self._offset_t = torch.from_numpy(self.origin_offset_w).to(self.device)
-        self._gravity_dir_w = torch.tensor(self.model.opt.gravity / np.linalg.norm(self.model.opt.gravity))
-        self._gravity_dir_w = self._gravity_dir_w.to(self.device)
+        gravity = torch.tensor(self.model.opt.gravity / np.linalg.norm(self.model.opt.gravity))
+        self.gravity_direction_w = gravity.to(self.device)
+        """(3,) unit vector of gravity in the world frame (tilted on ramps)."""
         self.reset()
 
     # ------------------------------------------------------------------ state views
@@ -132,7 +133,7 @@ class World:
     @property
     def projected_gravity_b(self) -> torch.Tensor:
         quat_w = self.base_quat_w
-        return quat_rotate_inverse(quat_w, self._gravity_dir_w.to(quat_w.dtype).expand(self.num_envs, 3))
+        return quat_rotate_inverse(quat_w, self.gravity_direction_w.to(quat_w.dtype).expand(self.num_envs, 3))
 
     @property
     def joint_pos(self) -> torch.Tensor:

@@ -90,8 +90,10 @@ class DribbleEnv(VecEnv):
         lag = cfg.observations.vision_lag_steps
         self.ball_history_b = z(n, lag + 1, 6)  # lag 0 .. lag: ball position and velocity, body frame
         self.ball_observed_b = z(n, 3)
-        self.history = z(n, cfg.observations.history_length, self.step_obs_dim)
-        self._history_spare = torch.zeros_like(self.history)
+        # the history is a sliding window over a buffer of twice its length: a push writes one
+        # step, and once in history_length steps the newest steps move to the front
+        self._history_buffer = z(n, 2 * cfg.observations.history_length, self.step_obs_dim)
+        self._history_start = 0
         self.frame_rate = z(n)
         self._term_names: list[str] | None = None
         self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
@@ -327,9 +329,8 @@ class DribbleEnv(VecEnv):
         clean = self._step_observation(s)
         noise = (2.0 * torch.rand(clean.shape, generator=self.generator).to(self.device) - 1.0) * self.obs_noise
         noisy = (clean + noise).clamp(-clip, clip)
-        if add_to_history:  # ping-pong buffers: no allocation of the 25-step history per step
-            torch.cat([self.history[:, 1:], noisy[:, None]], dim=1, out=self._history_spare)
-            self.history, self._history_spare = self._history_spare, self.history
+        if add_to_history:
+            self._push_history(noisy)
         fresh = self.episode_length_buf == 0
         if fresh.any():
             self.history[fresh] = noisy[fresh, None].expand(-1, self.history.shape[1], -1)
@@ -377,6 +378,28 @@ class DribbleEnv(VecEnv):
         counts = torch.stack([causes[name][ids] for name in TERMINATION_CAUSES], dim=-1).sum(dim=0).tolist()
         log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(TERMINATION_CAUSES, counts, strict=True)})
         return log
+
+    @property
+    def history(self) -> torch.Tensor:
+        """(N, history_length, step_obs_dim), oldest first: a view of the history buffer."""
+        length = self.cfg.observations.history_length
+        return self._history_buffer[:, self._history_start : self._history_start + length]
+
+    def _push_history(self, step_obs: torch.Tensor) -> None:
+        """Append one step (drop the oldest) without copying the whole history.
+
+        The window moves one slot along a buffer of 2H steps; when it reaches the end, its
+        newest H - 1 steps move to the front (one copy every H steps). The previous window,
+        which rsl-rl still holds as the last observation, is never overwritten by a push:
+        the move writes slots [0, H - 1), the previous window then lies in [H, 2H).
+        """
+        length = self.cfg.observations.history_length
+        start = self._history_start + 1
+        if start + length > self._history_buffer.shape[1]:
+            self._history_buffer[:, : length - 1] = self._history_buffer[:, start : start + length - 1]
+            start = 0
+        self._history_start = start
+        self._history_buffer[:, start + length - 1] = step_obs
 
     def reset_history(self) -> None:
         """Re-read the state into the ball buffers and fill the history with the current

@@ -88,8 +88,7 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
     foot_pos = sensors[:, idx.foot_pos].reshape(n, -1, 3)
     if offset_t is not None:
         foot_pos = foot_pos + offset_t[:, None, :]
-    gravity_w = torch.tensor(world.model.opt.gravity, dtype=torch.float32, device=device)
-    gravity_w = (gravity_w / gravity_w.norm()).expand(n, 3)
+    gravity_w = world.gravity_direction_w.to(device=device, dtype=torch.float32).expand(n, 3)
     world_vectors = torch.stack(
         [
             base_vel,
