@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+import dexdribbler  # noqa: F401  (chooses EGL for offscreen rendering before any test imports MuJoCo)
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
 MENAGERIE_GO1 = SHARED / "reference-models" / "unitree_go1"

@@ -35,6 +35,8 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.learning.export import ExportCfg
     from dexdribbler.learning.export import main as export
     from dexdribbler.learning.runner import main as train
+    from dexdribbler.perception.dataset import DatasetCfg
+    from dexdribbler.perception.dataset import main as perception_dataset
     from dexdribbler.play import PlayCfg
     from dexdribbler.play import main as play
 
@@ -48,6 +50,9 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("eval", "stop"): Command(ev.EvalStopCfg, ev.eval_stop, "dribble forward 5 s, then stop the ball"),
         ("eval", "curves"): Command(ev.EvalCurvesCfg, ev.eval_curves, "learning curves of training runs"),
         ("eval", "all"): Command(ev.EvalAllCfg, ev.eval_all, "every experiment for several policies, one report"),
+        ("perception", "dataset"): Command(
+            DatasetCfg, perception_dataset, "synthetic fisheye images of the ball with boxes (also YOLO labels)"
+        ),
         ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
         ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),
     }
