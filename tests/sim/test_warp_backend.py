@@ -10,7 +10,9 @@ on first use (about a minute on 2 cores, then cached in ~/.cache/warp), once per
 
 from __future__ import annotations
 
+import importlib
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -77,6 +79,7 @@ def test_trajectories_match_the_cpu_backend(randomized: bool, tolerance: dict[st
         assert len(cpu.step(targets)) == 0 and len(gpu.step(targets)) == 0
         for key, value in _errors(cpu, gpu).items():
             worst[key] = max(worst[key], value)
+    print(f"randomized={randomized}: worst " + ", ".join(f"{k} {v:.2g}" for k, v in worst.items()))  # -s shows it
     for key, limit in tolerance.items():
         assert worst[key] <= limit, f"{key}: {worst[key]:.3g} > {limit}"
     # the motion is real, so agreement is not trivial
@@ -162,6 +165,13 @@ def test_warp_on_cuda_without_a_gpu_is_a_clear_error() -> None:
     world = quiet_world(1)
     with pytest.raises(RuntimeError, match=r"needs an NVIDIA GPU.*--backend cpu"):
         make_backend("warp", world.model, 2)
+
+
+def test_missing_extra_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "mujoco_warp", None)  # as if the package were not installed
+    monkeypatch.delitem(sys.modules, "dexdribbler.sim.warp_backend", raising=False)
+    with pytest.raises(ImportError, match=r"pip install 'dexdribbler\[warp\]'"):
+        importlib.import_module("dexdribbler.sim.warp_backend")
 
 
 def test_unknown_backend_and_device_are_rejected() -> None:

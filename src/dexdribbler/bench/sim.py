@@ -18,6 +18,8 @@ every reward term, guidance, Raibert targets, shaping, terminations and auto-res
 
 ``ratio`` = full / raw env steps per second: the median over back-to-back block pairs.
 ``env_steps_per_s`` and ``raw_env_steps_per_s`` are the medians over blocks.
+``full_step_ms`` splits into ``world_step_ms`` (inside ``World.step``) and
+``outside_world_step_ms`` (the task's own work, or the state read-out without ``--task``).
 """
 
 from __future__ import annotations
@@ -125,11 +127,24 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     def raw_step(i: int) -> None:
         world.backend.raw_step(substeps)
 
+    # split the full step: time inside World.step (physics + world bookkeeping) and the rest
+    world_step, in_world = world.step, {"s": 0.0}
+
+    def timed_world_step(joint_targets: torch.Tensor) -> np.ndarray:
+        start = time.perf_counter()
+        out = world_step(joint_targets)
+        in_world["s"] += time.perf_counter() - start
+        return out
+
+    world.step = timed_world_step  # type: ignore[method-assign]
+    full_time = {"s": 0.0, "steps": 0}
+
     # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
     with torch_threads(1), torch.inference_mode():
         for i in range(3):  # warm-up: buffers, first contacts
             full_step(i)
             raw_step(i)
+        in_world["s"] = 0.0
         for _ in range(cfg.blocks):
             for name, fn in (("raw", raw_step), ("full", full_step)):
                 start = time.perf_counter()
@@ -138,7 +153,11 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
                     fn(n)
                     n += 1
                 world.backend.synchronize()
-                rates[name].append(n * cfg.num_envs / (time.perf_counter() - start))
+                elapsed = time.perf_counter() - start
+                rates[name].append(n * cfg.num_envs / elapsed)
+                if name == "full":
+                    full_time["s"] += elapsed
+                    full_time["steps"] += n
     world.close()
     # each block pair ran back to back: the median of their ratios is robust to the
     # machine's own drift, which moves both loops of a pair alike
@@ -149,6 +168,9 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "raw_env_steps_per_s": raw,
         "ratio": ratio,
         "physics_steps_per_s": full * substeps,
+        "full_step_ms": 1e3 * full_time["s"] / full_time["steps"],
+        "world_step_ms": 1e3 * in_world["s"] / full_time["steps"],
+        "outside_world_step_ms": 1e3 * (full_time["s"] - in_world["s"]) / full_time["steps"],
         "num_envs": cfg.num_envs,
         "threads": threads,
         "substeps": substeps,

@@ -147,14 +147,12 @@ def summary_markdown(ate: dict | None, circle: dict | None, stop: dict | None, t
 
 # ---------------------------------------------------------------------- commands
 @dataclass
-class EvalAteCfg:
-    """``dexdribbler eval ate``.
+class PolicyEvalCfg:
+    """Options every single-policy experiment shares.
 
     Attributes:
         policy: zero, stand, random, a checkpoint (.pt) or an exported policy (.onnx).
         name: label in the report.
-        terrains: terrains to evaluate.
-        num_runs: runs per terrain (paper: 1000), all in one batch.
         seed: seed of initial states, DR and commands (the same for every policy).
         out: report folder.
         backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
@@ -162,59 +160,50 @@ class EvalAteCfg:
 
     policy: str = "zero"
     name: str | None = None
-    terrains: tuple[str, ...] = PAPER_TERRAINS
-    num_runs: int = 1000
     seed: int = 0
     out: str = "eval_report"
     backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass
-class EvalCircleCfg:
+class EvalAteCfg(PolicyEvalCfg):
+    """``dexdribbler eval ate``.
+
+    Attributes:
+        terrains: terrains to evaluate.
+        num_runs: runs per terrain (paper: 1000), all in one batch.
+    """
+
+    terrains: tuple[str, ...] = PAPER_TERRAINS
+    num_runs: int = 1000
+
+
+@dataclass
+class EvalCircleCfg(PolicyEvalCfg):
     """``dexdribbler eval circle``.
 
     Attributes:
-        policy: policy source (see ``eval ate``).
-        name: label in the report.
         drags: ball drag coefficients (paper: 0.2 and 0).
         num_runs: runs per drag.
         laps: laps of the circle.
-        seed: seed.
-        out: report folder.
-        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
-    policy: str = "zero"
-    name: str | None = None
     drags: tuple[float, ...] = (0.2, 0.0)
     num_runs: int = 10
     laps: float = 1.0
-    seed: int = 0
-    out: str = "eval_report"
-    backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass
-class EvalStopCfg:
+class EvalStopCfg(PolicyEvalCfg):
     """``dexdribbler eval stop``.
 
     Attributes:
-        policy: policy source (see ``eval ate``).
-        name: label in the report.
         terrains: terrains.
         num_runs: runs per terrain.
-        seed: seed.
-        out: report folder.
-        backend: physics backend (cpu, or warp: MuJoCo Warp on the GPU).
     """
 
-    policy: str = "zero"
-    name: str | None = None
     terrains: tuple[str, ...] = PAPER_TERRAINS
     num_runs: int = 100
-    seed: int = 0
-    out: str = "eval_report"
-    backend: Literal["cpu", "warp"] = "cpu"
 
 
 @dataclass

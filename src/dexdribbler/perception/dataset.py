@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dexdribbler.utils.atomic import write_json_atomic, write_text_atomic
+from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
 
 CAMERAS: tuple[str, ...] = ("front_fisheye", "down_fisheye")
 
@@ -162,13 +162,9 @@ def generate(cfg: DatasetCfg, progress: bool = True) -> dict[str, object]:
             box = mask_box(renderer.object_mask(sampler.data, sampler.index.ball_geom_id))
             stem = f"{scene:05d}_{name}"
             image_path = out / "images" / split / f"{stem}.png"
-            image_path.parent.mkdir(parents=True, exist_ok=True)
-            ok, encoded = cv2.imencode(".png", image[..., ::-1])
-            if not ok:
-                raise RuntimeError(f"PNG encoding failed for {image_path}")
-            tmp = image_path.with_suffix(".png.tmp")
-            tmp.write_bytes(encoded.tobytes())
-            tmp.replace(image_path)
+            with atomic_path(image_path) as tmp:
+                if not cv2.imwrite(str(tmp), image[..., ::-1]):
+                    raise RuntimeError(f"could not write {image_path}")
             label = "" if box is None else yolo_line(box, width, height) + "\n"
             write_text_atomic(out / "labels" / split / f"{stem}.txt", label)
             records.append({

@@ -135,7 +135,11 @@ class WarpBackend(Backend):
             for name in ("act", "qacc_warmstart", "qfrc_applied", "xfrc_applied", "mocap_pos", "mocap_quat")
             if getattr(self.d, name).size
         }
-        self._defaults = {name: rows[0].clone() for name, rows in self._reset_rows.items()}
+        # as mj_resetData: zero activations, warm start and applied forces; mocap bodies at the model's pose
+        self._defaults = {
+            name: rows[0].clone() if name.startswith("mocap") else torch.zeros_like(rows[0])
+            for name, rows in self._reset_rows.items()
+        }
         self._substeps = 0
         self._sensor_wp = wp.zeros((num_envs, 1, model.nsensordata), dtype=wp.float32, device=self.wp_device)
         self._sensor_t = wp.to_torch(self._sensor_wp)
