@@ -37,6 +37,16 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.learning.runner import main as train
     from dexdribbler.perception.dataset import DatasetCfg
     from dexdribbler.perception.dataset import main as perception_dataset
+    from dexdribbler.perception.evaluation import PerceptionEvalCfg
+    from dexdribbler.perception.evaluation import main as perception_eval
+    from dexdribbler.perception.training import (
+        DetectCfg,
+        DetectorTrainCfg,
+        ScoreCfg,
+        main_detect,
+        main_score,
+        main_train,
+    )
     from dexdribbler.play import PlayCfg
     from dexdribbler.play import main as play
 
@@ -52,6 +62,14 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("eval", "all"): Command(ev.EvalAllCfg, ev.eval_all, "every experiment for several policies, one report"),
         ("perception", "dataset"): Command(
             DatasetCfg, perception_dataset, "synthetic fisheye images of the ball with boxes (also YOLO labels)"
+        ),
+        ("perception", "train"): Command(
+            DetectorTrainCfg, main_train, "train the ball detector; held-out mAP@0.5, CPU time, ONNX export"
+        ),
+        ("perception", "detect"): Command(DetectCfg, main_detect, "draw the detector's ball boxes on images"),
+        ("perception", "score"): Command(ScoreCfg, main_score, "a detector's AP@0.5 on a dataset folder"),
+        ("perception", "eval"): Command(
+            PerceptionEvalCfg, perception_eval, "observer RMSE on rendered dribbling; ATE with perceived ball"
         ),
         ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
         ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),

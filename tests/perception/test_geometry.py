@@ -75,3 +75,21 @@ def test_box_center_and_size_fix_the_paper_typos() -> None:
     center, size = box_center_and_size(np.array([10.0, 20.0, 30.0, 60.0]))
     np.testing.assert_allclose(center, [20.0, 40.0])  # (x_min + x_max) / 2, (y_min + y_max) / 2
     assert size == pytest.approx(np.sqrt(20 * 40))  # geometric mean of width and height
+
+
+def test_projection_plane_follows_gravity_on_a_pitched_body() -> None:
+    robot = get_robot("go1")
+    spec = next(c for c in robot.cameras if c.name == "front_fisheye")
+    cam, rot_bc, pos_bc = FisheyeCamera(), camera_rotation_from_mujoco_xyaxes(spec.xyaxes), np.array(spec.pos_m)
+    pitch, height, radius = np.radians(12.0), 0.24, 0.09  # body 0.24 m up, nose 12 deg down
+    rot_wb = np.array([[np.cos(pitch), 0, np.sin(pitch)], [0, 1, 0], [-np.sin(pitch), 0, np.cos(pitch)]])
+    ball_w = np.array([0.95, -0.07, radius - height])  # world axes, relative to the body origin
+    ball_b = rot_wb.T @ ball_w
+    pixel, visible = cam.project(rot_bc.T @ (ball_b - pos_bc))
+    assert visible
+    box = np.array([pixel[0] - 10, pixel[1] - 10, pixel[0] + 10, pixel[1] + 10])  # centred on the true centre
+    up_b = rot_wb.T @ np.array([0.0, 0.0, 1.0])
+    with_gravity = projection_intersection_position(box, cam, rot_bc, pos_bc, radius - height, up_b)
+    level_body = projection_intersection_position(box, cam, rot_bc, pos_bc, radius - height)
+    np.testing.assert_allclose(with_gravity, ball_b, atol=1e-3)
+    assert not np.all(np.abs(level_body - ball_b) < 0.5)  # the paper's level-body plane: off by metres or NaN

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dexdribbler.perception.kalman import BallKalmanFilter, measurement_matrix
+from dexdribbler.perception.kalman import BallKalmanFilter, KalmanCfg, measurement_matrix
 
 
 def _information_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, z: np.ndarray):
@@ -72,3 +72,34 @@ def test_errors() -> None:
         BallKalmanFilter(dt_s=0.0)
     with pytest.raises(RuntimeError, match="initialize"):
         BallKalmanFilter(dt_s=0.02).step(np.zeros(10))
+
+
+def test_gate_rejects_an_outlier_block_and_keeps_the_rest() -> None:
+    gated = BallKalmanFilter(0.02, KalmanCfg(gate_chi2=13.8))
+    plain = BallKalmanFilter(0.02)
+    for f in (gated, plain):
+        f.initialize(np.array([1.0, 0.0]))
+        f.predict()
+    m = np.full(10, np.nan)
+    m[0:2] = [1.01, 0.0]  # consistent viewing-angle measurement
+    m[4:6] = [7.0, -2.0]  # a grazing-ray projection outlier
+    kept = gated.gate(m)
+    assert np.isfinite(kept[0:2]).all() and np.isnan(kept[4:6]).all()
+    np.testing.assert_array_equal(plain.gate(m), m)  # no gate: the paper's filter uses every row
+    gated.correct(kept)
+    plain.update(m)
+    assert abs(gated.x[0] - 1.0) < 0.05 < abs(plain.x[0] - 1.0)
+
+
+def test_observer_reinitialises_after_a_run_of_rejected_positions() -> None:
+    from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
+    from dexdribbler.sim.robots.go1 import go1
+
+    robot = go1()
+    cams = (MountedCamera.from_robot(robot, "front_fisheye"), MountedCamera.from_robot(robot, "down_fisheye"))
+    observer = BallObserver(cams, 0.02, kalman=KalmanCfg(gate_chi2=13.8), reinit_after=3)
+    observer.filter.initialize(np.array([5.0, 5.0]))  # a filter that has lost the ball
+    box = Detection(np.array([420.0, 330.0, 510.0, 420.0]), 0.9)  # a ball about a metre ahead
+    estimates = [observer.step((box, None), None, 0.3) for _ in range(4)]
+    assert np.linalg.norm(estimates[1][:2] - [5.0, 5.0]) < 0.5  # rejected: the filter coasts
+    assert np.linalg.norm(estimates[-1][:2] - [5.0, 5.0]) > 3.0  # then starts again from the box

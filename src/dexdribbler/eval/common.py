@@ -140,8 +140,12 @@ def rollout(
     steps: int,
     label: str = "",
     progress: bool = True,
+    observe: Callable[[DribbleEnv, TensorDict], TensorDict] | None = None,
 ) -> Rollout:
-    """Run ``steps`` control steps; ``commands(t)`` gives the (N, 2) world command at step t."""
+    """Run ``steps`` control steps; ``commands(t)`` gives the (N, 2) world command at step t.
+
+    ``observe`` may replace parts of the observation before the policy acts (perception in
+    the loop: ``perception/evaluation.py``)."""
     records: dict[str, list[np.ndarray]] = {k: [] for k in ("command_w", "ball_pos_w", "ball_vel_w", "base_pos_w")}
     fallen = []
     obs = env.get_observations()
@@ -151,6 +155,8 @@ def rollout(
         with torch.inference_mode():
             env.command_w[:] = commands(t)
             obs = _observe_command(env, obs)
+            if observe is not None:
+                obs = observe(env, obs)
             actions = policy(obs)
         with torch_threads(1), torch.inference_mode():
             obs, _, _, _ = env.step(actions)

@@ -16,11 +16,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from dexdribbler.eval.common import PolicySpec, load_eval_policy, make_eval_env, rollout, set_ball_ahead
+from dexdribbler.tasks.env import DribbleEnv
+
+Observe = Callable[[DribbleEnv, TensorDict], TensorDict]
 
 
 def ate_commands(num_runs: int, duration_s: float, interval_s: float, seed: int, speed: float = 1.0) -> torch.Tensor:
@@ -31,14 +36,19 @@ def ate_commands(num_runs: int, duration_s: float, interval_s: float, seed: int,
 
 
 def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
-            interval_s: float = 10.0) -> dict[str, object]:  # fmt: skip
-    """ATE of ``num_runs`` runs on ``terrain`` (batched: all runs at once)."""
+            interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
+            ) -> dict[str, object]:  # fmt: skip
+    """ATE of ``num_runs`` runs on ``terrain`` (batched: all runs at once).
+
+    ``observe(env)`` builds an observation hook for the rollout (perception in the loop)."""
     env = make_eval_env(spec, terrain, num_runs, seed, duration_s)
     policy = load_eval_policy(spec, env, seed)
     schedule = ate_commands(num_runs, duration_s, interval_s, seed)
     per_segment = round(interval_s / env.dt_s)
     steps = round(duration_s / env.dt_s)
-    out = rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)], steps, f"ate {terrain}")
+    hook = observe(env) if observe is not None else None
+    out = rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)], steps, f"ate {terrain}",
+                  observe=hook)  # fmt: skip
     env.close()
     error = np.linalg.norm(out.command_w - out.ball_vel_w, axis=-1)  # (steps, N)
     ate = error.mean(axis=0)

@@ -37,6 +37,9 @@ class KalmanCfg:
     process_noise: tuple[float, ...] = (0.01, 0.01, 0.2, 0.2)
     measurement_noise: tuple[float, ...] = (0.01,) * 8 + (0.1, 0.1)
     initial_covariance: float = 0.01
+    gate_chi2: float | None = None
+    """Reject a 2-value measurement block whose normalised innovation y^T S^-1 y exceeds this
+    (13.8 = chi^2(2) at 99.9 %). None: every available row is used (the paper's filter)."""
 
 
 @dataclass
@@ -67,8 +70,29 @@ class BallKalmanFilter:
         self.x = self.F @ self.x
         self.P = self.F @ self.P @ self.F.T + self.Q
 
+    def gate(self, measurement: np.ndarray) -> np.ndarray:
+        """The measurement with the blocks that fail the chi^2 gate set to NaN (no gate: as is)."""
+        m = np.asarray(measurement, dtype=float).copy()
+        if self.cfg.gate_chi2 is None:
+            return m
+        for start in range(0, len(m), 2):
+            block = slice(start, start + 2)
+            if not np.isfinite(m[block]).all():
+                continue
+            H = self.H[block]
+            S = H @ self.P @ H.T + self.R[block, block]
+            y = m[block] - H @ self.x
+            if float(y @ np.linalg.solve(S, y)) > self.cfg.gate_chi2:
+                m[block] = np.nan
+        return m
+
     def update(self, measurement: np.ndarray) -> None:
-        """Standard update with the available (finite) rows of the 10-value measurement."""
+        """Standard update with the available (finite) rows of the 10-value measurement
+        (after the optional chi^2 gate)."""
+        self.correct(self.gate(measurement))
+
+    def correct(self, measurement: np.ndarray) -> None:
+        """The update step with every finite row (no gate)."""
         m = np.asarray(measurement, dtype=float)
         rows = np.isfinite(m)
         if not rows.any():

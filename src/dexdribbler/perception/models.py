@@ -48,15 +48,27 @@ def viewing_angle_position(
 
 
 def projection_intersection_position(
-    box: np.ndarray, camera: FisheyeCamera, rot_bc: np.ndarray, pos_bc: np.ndarray, ball_center_z_b: float
+    box: np.ndarray,
+    camera: FisheyeCamera,
+    rot_bc: np.ndarray,
+    pos_bc: np.ndarray,
+    ball_center_z_b: float,
+    up_b: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Ball centre (..., 3) in the body frame: the box-centre ray meets the plane
-    z_b = ``ball_center_z_b`` (ball radius minus the body height). NaN where the ray does
-    not descend to that plane."""
+    """Ball centre (..., 3) in the body frame: the box-centre ray meets the plane of ball
+    centres, ``up_b . p = ball_center_z_b`` (ball radius minus the body height above the
+    ground, measured along the world's vertical).
+
+    ``up_b`` is the world's up direction in the body frame (minus the IMU's projected
+    gravity); None assumes a level body, as the paper's formula does. A pitched body makes
+    the level-body plane wrong by metres for a ball a metre ahead (the ray meets it almost
+    parallel), so the observer passes the measured ``up_b``. NaN where the ray does not reach
+    the plane."""
     center, _ = box_center_and_size(box)
+    up = np.array([0.0, 0.0, 1.0]) if up_b is None else np.asarray(up_b, dtype=float) / np.linalg.norm(up_b)
     ray_b = camera.unproject(center) @ rot_bc.T
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (ball_center_z_b - pos_bc[2]) / ray_b[..., 2]
+        t = (ball_center_z_b - pos_bc @ up) / (ray_b @ up)
     t = np.where(t > 0, t, np.nan)
     return pos_bc + ray_b * t[..., None]
 

@@ -56,12 +56,21 @@ class BallObserver:
     dt_s: float
     ball_radius_m: float = 0.09
     kalman: KalmanCfg = field(default_factory=KalmanCfg)
+    reinit_after: int = 5
+    """With a gate: re-initialise after this many steps in a row whose positions were all rejected."""
 
     def __post_init__(self) -> None:
         self.filter = BallKalmanFilter(self.dt_s, self.kalman)
+        self._rejected_streak = 0
 
-    def measurements(self, detections: tuple[Detection | None, Detection | None], base_height_m: float) -> np.ndarray:
-        """The 10-value measurement [angle1, angle2, center1, center2, (velocity)], NaN where missing."""
+    def measurements(
+        self,
+        detections: tuple[Detection | None, Detection | None],
+        base_height_m: float,
+        up_b: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The 10-value measurement [angle1, angle2, center1, center2, (velocity)], NaN where
+        missing. ``up_b``: the world's up direction in the body frame (None: a level body)."""
         m = np.full(10, np.nan)
         plane_z = self.ball_radius_m - base_height_m
         for k, (det, mount) in enumerate(zip(detections, self.cameras, strict=True)):
@@ -70,7 +79,7 @@ class BallObserver:
             m[2 * k : 2 * k + 2] = viewing_angle_position(det.box, mount.camera, mount.rot_bc, mount.pos_bc,
                                                           2 * self.ball_radius_m)[:2]  # fmt: skip
             m[4 + 2 * k : 6 + 2 * k] = projection_intersection_position(
-                det.box, mount.camera, mount.rot_bc, mount.pos_bc, plane_z
+                det.box, mount.camera, mount.rot_bc, mount.pos_bc, plane_z, up_b
             )[:2]
         return m
 
@@ -79,17 +88,24 @@ class BallObserver:
         detections: tuple[Detection | None, Detection | None],
         estimated_ball_vel_b: np.ndarray | None,
         base_height_m: float,
+        up_b: np.ndarray | None = None,
     ) -> np.ndarray | None:
         """Ball position (3,) in the body frame with z = 0, or None before the first detection."""
-        m = self.measurements(detections, base_height_m)
+        m = self.measurements(detections, base_height_m, up_b)
         if estimated_ball_vel_b is not None:
             m[8:10] = estimated_ball_vel_b[:2]
-        if not self.filter.initialized:
-            seen = [(d.confidence, k) for k, d in enumerate(detections) if d is not None]
-            if not seen:
-                return None
-            _, best = max(seen)
-            self.filter.initialize(m[2 * best : 2 * best + 2])
-            return np.array([*self.filter.x[:2], 0.0])
-        x = self.filter.step(m)
-        return np.array([x[0], x[1], 0.0])
+        if self.filter.initialized:
+            self.filter.predict()
+            gated = self.filter.gate(m)
+            all_rejected = np.isfinite(m[:8]).any() and not np.isfinite(gated[:8]).any()
+            self._rejected_streak = self._rejected_streak + 1 if all_rejected else 0
+            if self._rejected_streak < self.reinit_after:
+                self.filter.correct(gated)
+                return np.array([self.filter.x[0], self.filter.x[1], 0.0])
+            self._rejected_streak = 0  # the filter has lost the ball: start again from the boxes
+        seen = [(d.confidence, k) for k, d in enumerate(detections) if d is not None]
+        if not seen:  # only before the first detection: a lost filter had positions to reject
+            return None
+        _, best = max(seen)
+        self.filter.initialize(m[2 * best : 2 * best + 2])
+        return np.array([*self.filter.x[:2], 0.0])

@@ -1,0 +1,346 @@
+"""``dexdribbler perception eval``: the ball observer on rendered simulation, and in the loop.
+
+1. **Recorded run.** One env runs a policy (scripted or a checkpoint) with the ball rolling
+   away in front of the robot. Every control step both fisheye cameras are rendered
+   (``perception/render.py``), the detector (or, with ``--detector oracle``, the render's
+   exact occlusion-aware box) gives each camera's box, frames are dropped with the env's
+   randomised camera frame rate, and the observer fuses the two geometric models of each
+   camera with the estimated ball velocity. The estimator's velocity is stood in for by the
+   true body-frame ball velocity plus N(0, 0.3 m/s) noise per axis, the noise of the filter's
+   velocity rows (R = 0.1). Reported: horizontal RMSE in the body frame of each single
+   measurement (two models x two cameras) on the steps it measured, of the filter on the same
+   steps and on all steps, detection, drop and occlusion counts, and a plot of estimate
+   against truth over time.
+2. **In the loop.** The same policy's ATE over a few envs, once with the ball observation
+   from ground truth and once from images -> detector -> filter (the newest history row's
+   ball slice is overwritten before the policy acts), same seeds; the difference is
+   reported. Rendering bounds it: about 0.2 s per env and step on 2 cores.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from dexdribbler.perception.camera import FisheyeCamera
+from dexdribbler.perception.dataset import CAMERAS
+from dexdribbler.perception.detector import BallDetector
+from dexdribbler.perception.kalman import KalmanCfg
+from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
+from dexdribbler.perception.render import FisheyeRenderer, mask_box
+from dexdribbler.sim.world import quat_rotate_inverse
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+
+MEASUREMENTS: tuple[str, ...] = (
+    "viewing_angle_front",
+    "viewing_angle_down",
+    "projection_front",
+    "projection_down",
+)
+"""The observer's four position measurements, in its measurement-vector order."""
+
+VELOCITY_NOISE_MPS = math.sqrt(0.1)
+
+
+class PerceptionPipeline:
+    """Images -> boxes -> observer for the envs of one :class:`DribbleEnv` (see module docstring).
+
+    Args:
+        env: the env whose world is rendered.
+        detector: a trained detector, or None for the oracle (the render's exact box).
+        scale: render scale of the detector's images (from its checkpoint).
+        face_px: cube-map face resolution.
+        frame_drops: drop camera frames with each env's randomised frame rate.
+        seed: seed of frame drops and velocity noise.
+        gate_chi2: the filter's chi^2 gate (None: the paper's ungated filter).
+        count_truth: also render the ball's mask to count hidden, missed and false boxes.
+    """
+
+    def __init__(
+        self, env: DribbleEnv, detector: BallDetector | None, scale: float = 0.5, face_px: int = 256,
+        frame_drops: bool = True, seed: int = 0, gate_chi2: float | None = 13.8, count_truth: bool = True,
+    ) -> None:  # fmt: skip
+        import mujoco
+
+        self._mj = mujoco
+        self.env, self.detector = env, detector
+        world = env.world
+        self.data = mujoco.MjData(world.model)
+        self.scale = scale
+        self.mounts = [MountedCamera.from_robot(world.robot, name, FisheyeCamera()) for name in CAMERAS]
+        self.renderers = [
+            FisheyeRenderer(world.model, m, n, face_px, scale) for m, n in zip(self.mounts, CAMERAS, strict=True)
+        ]
+        radius, pair = world.cfg.ball.radius_m, (self.mounts[0], self.mounts[1])
+        kalman = KalmanCfg(gate_chi2=gate_chi2)
+        self.observers = [BallObserver(pair, env.dt_s, radius, kalman) for _ in range(env.num_envs)]
+        self.frame_drops, self.count_truth = frame_drops, count_truth
+        self.rng = np.random.default_rng(seed)
+        self.counts = {"frames": 0, "dropped": 0, "hidden": 0, "detected": 0, "missed_visible": 0, "false": 0}
+
+    def _set_state(self, env_id: int) -> None:
+        backend = self.env.world.backend
+        self.data.qpos[:] = backend.qpos[env_id].cpu().numpy()
+        self.data.qvel[:] = backend.qvel[env_id].cpu().numpy()
+        self._mj.mj_forward(self.env.world.model, self.data)
+
+    def _detect(self, renderer: FisheyeRenderer) -> Detection | None:
+        """This camera's detection (full-resolution px); counts hidden, missed and false boxes
+        when ``count_truth`` (it costs a second, segmentation render)."""
+        truth = None
+        if self.count_truth or self.detector is None:
+            truth = mask_box(renderer.object_mask(self.data, self.env.world.index.ball_geom_id))
+        if self.detector is None:
+            box = truth
+            found = None if box is None else (box, 1.0)
+        else:
+            found = self.detector.detect(renderer.render(self.data)[None])[0]
+        self.counts["detected"] += found is not None
+        if self.count_truth:
+            self.counts["hidden"] += truth is None
+            self.counts["missed_visible"] += truth is not None and found is None
+            self.counts["false"] += truth is None and found is not None
+        return None if found is None else Detection(found[0] / self.scale, found[1])
+
+    def perceive(self, env_id: int) -> dict[str, object]:
+        """Render, detect, drop and fuse for one env; returns the estimate and the measurements."""
+        self._set_state(env_id)
+        rate = float(self.env.world.randomizer.params.camera_frame_rate[env_id, 0])
+        detections = []
+        for renderer in self.renderers:
+            self.counts["frames"] += 1
+            if self.frame_drops and self.rng.random() > rate:
+                self.counts["dropped"] += 1
+                detections.append(None)
+                continue
+            detections.append(self._detect(renderer))
+        world = self.env.world
+        quat = world.base_quat_w[env_id : env_id + 1]
+        vel_b = quat_rotate_inverse(quat, world.ball_vel_w[env_id : env_id + 1].to(quat.dtype))[0].cpu().numpy()
+        estimated = vel_b + self.rng.normal(0.0, VELOCITY_NOISE_MPS, size=3)
+        height = float(world.base_pos_w[env_id, 2] - world.ground_height_at_base[env_id])
+        up_b = -world.projected_gravity_b[env_id].cpu().numpy()  # what the IMU gives on the robot
+        observer = self.observers[env_id]
+        measured = observer.measurements((detections[0], detections[1]), height, up_b)
+        estimate = observer.step((detections[0], detections[1]), estimated, height, up_b)
+        return {"estimate_b": estimate, "measurements": measured[:8].reshape(4, 2)}
+
+    def observe_hook(self, env: DribbleEnv, obs: TensorDict) -> TensorDict:
+        """Overwrite the newest history row's ball position with the perceived one (ATE in the loop)."""
+        ball = next(sl for name, sl in env.observation_layout()["policy_step"] if name == "ball_pos_b")
+        for i in range(env.num_envs):
+            estimate = self.perceive(i)["estimate_b"]
+            if estimate is not None:
+                env.history[i, -1, ball] = torch.as_tensor(estimate, dtype=env.history.dtype)
+        obs["policy"] = env.history.reshape(env.num_envs, -1)
+        return obs
+
+    def close(self) -> None:
+        for renderer in self.renderers:
+            renderer.close()
+
+
+@dataclass
+class PerceptionEvalCfg:
+    """``dexdribbler perception eval``.
+
+    Attributes:
+        detector: a detector.pt from ``perception train``, or ``oracle`` (the render's exact boxes).
+        policy: zero, stand, random or a checkpoint (.pt).
+        seconds: length of the recorded run (s).
+        ball_distance_m: the ball starts this far in front of the robot...
+        ball_speed_mps: ...rolling away at this speed.
+        frame_drops: drop frames with the env's randomised camera frame rate.
+        gate_chi2: the filter's chi^2 gate per 2-value measurement (13.8: chi^2(2) at 99.9 %;
+            None: the paper's ungated filter).
+        loop_envs: envs of the in-the-loop ATE comparison (0 skips it).
+        loop_seconds: length of each in-the-loop ATE run (s).
+        face_px: cube-map face resolution.
+        seed: seed of the env, frame drops and noise.
+        out: report folder.
+    """
+
+    detector: str = "perception_detector/detector.pt"
+    policy: str = "zero"
+    seconds: float = 6.0
+    ball_distance_m: float = 0.6
+    ball_speed_mps: float = 0.5
+    frame_drops: bool = True
+    gate_chi2: float | None = 13.8
+    loop_envs: int = 2
+    loop_seconds: float = 10.0
+    face_px: int = 256
+    seed: int = 0
+    out: str = "perception_eval"
+
+    def __post_init__(self) -> None:
+        for name in ("seconds", "loop_seconds"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        if self.loop_envs < 0:
+            raise ValueError(f"--loop-envs must be >= 0, got {self.loop_envs}")
+        if self.detector != "oracle" and not Path(self.detector).is_file():
+            raise ValueError(f"--detector {self.detector!r} is neither 'oracle' nor an existing detector file")
+
+
+def _load_detector(cfg: PerceptionEvalCfg) -> tuple[BallDetector | None, float]:
+    if cfg.detector == "oracle":
+        return None, 0.5
+    detector = BallDetector.load(cfg.detector)
+    return detector, detector.width / FisheyeCamera().width_px
+
+
+def _rmse(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(errors**2, axis=-1)))) if len(errors) else float("nan")
+
+
+def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
+    """Part 1 of the module docstring."""
+    from dexdribbler.eval.common import load_eval_policy, make_eval_env, resolve_policy_spec, set_ball_ahead
+
+    spec = resolve_policy_spec(cfg.policy)
+    env = make_eval_env(spec, "flat", 1, cfg.seed, cfg.seconds)
+    policy = load_eval_policy(spec, env, cfg.seed)
+    heading = set_ball_ahead(env, cfg.ball_distance_m, cfg.ball_speed_mps)
+    env.reset_history()
+    detector, scale = _load_detector(cfg)
+    pipe = PerceptionPipeline(env, detector, scale, cfg.face_px, cfg.frame_drops, cfg.seed, cfg.gate_chi2)
+    steps = round(cfg.seconds / env.dt_s)
+    truth, estimates, measured = [], [], []
+    obs, start = env.get_observations(), time.perf_counter()
+    for t in range(steps):
+        with torch.inference_mode():
+            env.command_w[:] = heading * cfg.ball_speed_mps
+            obs, _, _, _ = env.step(policy(obs))
+        s = env.world
+        rel_w = (s.ball_pos_w - s.base_pos_w)[:1]
+        truth.append(quat_rotate_inverse(s.base_quat_w[:1], rel_w.to(s.base_quat_w.dtype))[0, :2].cpu().numpy())
+        out = pipe.perceive(0)
+        estimates.append(np.full(2, np.nan) if out["estimate_b"] is None else out["estimate_b"][:2])
+        measured.append(out["measurements"])
+        if (t + 1) % max(1, steps // 10) == 0:
+            rate = (t + 1) / (time.perf_counter() - start)
+            print(f"  recorded run step {t + 1}/{steps} ({rate:.1f} steps/s, ETA {(steps - t - 1) / rate:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+    pipe.close()
+    env.close()
+    truth_a, est_a, meas_a = np.array(truth), np.array(estimates), np.array(measured)  # (T,2), (T,2), (T,4,2)
+    valid = ~np.isnan(est_a).any(axis=1)
+    rows = {}
+    for k, name in enumerate(MEASUREMENTS):
+        steps_k = ~np.isnan(meas_a[:, k]).any(axis=1) & valid
+        rows[name] = {
+            "steps": int(steps_k.sum()),
+            "rmse_m": _rmse(meas_a[steps_k, k] - truth_a[steps_k]),
+            "filter_rmse_same_steps_m": _rmse(est_a[steps_k] - truth_a[steps_k]),
+        }
+    filter_rmse = _rmse(est_a[valid] - truth_a[valid])
+    beats = all(r["filter_rmse_same_steps_m"] < r["rmse_m"] for r in rows.values() if r["steps"])
+    return {
+        "models": rows,
+        "filter": {"steps": int(valid.sum()), "rmse_m": filter_rmse},
+        "filter_beats_every_model": bool(beats),
+        "counts": pipe.counts,
+        "series": {
+            "time_s": (np.arange(1, steps + 1) * env.dt_s).tolist(),
+            "truth_b": truth_a.tolist(),
+            "filter_b": est_a.tolist(),
+            "measurements_b": meas_a.tolist(),
+        },
+    }
+
+
+def in_the_loop(cfg: PerceptionEvalCfg) -> dict[str, object]:
+    """Part 2 of the module docstring: ATE with ground-truth and with perceived ball positions."""
+    from dexdribbler.eval.common import resolve_policy_spec
+    from dexdribbler.eval.experiments import run_ate
+
+    spec = resolve_policy_spec(cfg.policy)
+    detector, scale = _load_detector(cfg)
+    pipes: list[PerceptionPipeline] = []
+
+    def perceived(env: DribbleEnv):
+        pipes.append(
+            PerceptionPipeline(env, detector, scale, cfg.face_px, cfg.frame_drops, cfg.seed, cfg.gate_chi2, False)
+        )
+        return pipes[-1].observe_hook
+
+    truth = run_ate(spec, "flat", cfg.loop_envs, cfg.seed, cfg.loop_seconds, cfg.loop_seconds)
+    seen = run_ate(spec, "flat", cfg.loop_envs, cfg.seed, cfg.loop_seconds, cfg.loop_seconds, observe=perceived)
+    for pipe in pipes:
+        pipe.close()
+    return {
+        "envs": cfg.loop_envs,
+        "seconds": cfg.loop_seconds,
+        "ate_ground_truth_mps": truth["mean_ate_mps"],
+        "ate_perceived_mps": seen["mean_ate_mps"],
+        "ate_difference_mps": seen["mean_ate_mps"] - truth["mean_ate_mps"],  # type: ignore[operator]
+        "counts": pipes[0].counts if pipes else {},
+    }
+
+
+def _plot(result: dict[str, object], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = result["series"]  # type: ignore[index]
+    t = np.array(series["time_s"])
+    truth, est, meas = np.array(series["truth_b"]), np.array(series["filter_b"]), np.array(series["measurements_b"])
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for axis, ax in enumerate(axes):
+        for k, name in enumerate(MEASUREMENTS):
+            ax.plot(t, meas[:, k, axis], ".", ms=3, alpha=0.5, label=name.replace("_", " "))
+        ax.plot(t, truth[:, axis], "k-", lw=2, label="truth")
+        ax.plot(t, est[:, axis], "r-", lw=1.5, label="Kalman filter")
+        ax.set_ylabel(f"ball {'xy'[axis]} in body frame (m)")
+        ax.set_ylim(np.nanmin(truth[:, axis]) - 1.0, np.nanmax(truth[:, axis]) + 1.0)  # outliers off the plot
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+
+
+def _markdown(cfg: PerceptionEvalCfg, recorded: dict, loop: dict | None) -> str:
+    lines = [f"# Perception evaluation (detector: `{cfg.detector}`, policy: `{cfg.policy}`)", "",
+             f"Recorded run: {cfg.seconds:g} s, ball {cfg.ball_distance_m:g} m ahead rolling at "
+             f"{cfg.ball_speed_mps:g} m/s, frame drops {'on' if cfg.frame_drops else 'off'}.", "",
+             "| measurement | steps | RMSE (m) | filter RMSE on the same steps (m) |",
+             "| --- | --- | --- | --- |"]  # fmt: skip
+    for name, r in recorded["models"].items():
+        lines.append(f"| {name} | {r['steps']} | {r['rmse_m']:.3f} | {r['filter_rmse_same_steps_m']:.3f} |")
+    f = recorded["filter"]
+    lines += [f"| Kalman filter (all steps) | {f['steps']} | {f['rmse_m']:.3f} | |", "",
+              f"Filter beats every single measurement: **{recorded['filter_beats_every_model']}**. "
+              f"Frames: {recorded['counts']}.", "", "![estimate vs truth](estimate_vs_truth.png)", ""]  # fmt: skip
+    if loop:
+        lines += ["## In the loop", "", f"{loop['envs']} envs x {loop['seconds']:g} s, same seeds: ATE "
+                  f"{loop['ate_ground_truth_mps']:.3f} m/s with the true ball position, "
+                  f"{loop['ate_perceived_mps']:.3f} m/s with the perceived one "
+                  f"(difference {loop['ate_difference_mps']:+.3f} m/s).", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(cfg: PerceptionEvalCfg) -> dict[str, object]:
+    out = Path(cfg.out)
+    recorded = recorded_run(cfg)
+    loop = in_the_loop(cfg) if cfg.loop_envs else None
+    result = {"recorded": recorded, "in_the_loop": loop, "settings": asdict(cfg)}
+    write_json_atomic(out / "perception_eval.json", result)
+    _plot(recorded, out / "estimate_vs_truth.png")
+    report = _markdown(cfg, recorded, loop)
+    write_text_atomic(out / "summary.md", report)
+    print(report)
+    return result
