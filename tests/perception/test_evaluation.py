@@ -34,6 +34,14 @@ def test_train_detect_and_onnx_on_a_tiny_dataset(tmp_path: Path) -> None:
                  "--out", str(tmp_path / "det")]) == 0  # fmt: skip
     assert len(json.loads((tmp_path / "det" / "detections.json").read_text())) == 2
     assert main(["perception", "score", "--model", str(model / "detector.pt"), "--data", str(data)]) == 0
+    # fine-tuning from the checkpoint on two folders (the same one twice: twice the images)
+    assert main(["perception", "train", "--data", str(data), str(data), "--out", str(tmp_path / "tuned"),
+                 "--epochs", "1", "--batch-size", "2", "--init", str(model / "detector.pt")]) == 0  # fmt: skip
+    tuned = json.loads((tmp_path / "tuned" / "metrics.json").read_text())
+    assert (
+        tuned["train_images"] == 2 * metrics["train_images"]
+        and BallDetector.load(str(tmp_path / "tuned" / "detector.pt")).net.width == 8
+    )
     assert (tmp_path / "det" / Path(images[0]).name).is_file()
     with pytest.raises(ValueError, match="not a dexdribbler detector checkpoint"):
         BallDetector.load(str(data / "boxes.json"))
@@ -44,7 +52,8 @@ def test_perception_eval_with_oracle_boxes(tmp_path: Path) -> None:
                             face_px=64, out=str(tmp_path))  # fmt: skip
     result = perception_eval(cfg)
     recorded = result["recorded"]
-    assert recorded["counts"]["frames"] == 2 * 30
+    assert recorded["counts"]["frames"] == 2 * 30 and "cut_at_border" in recorded["counts"]
+    assert recorded["box_noise_px"] == 1.0  # the oracle's boxes, the geometric R by default
     front = recorded["models"]["viewing_angle_front"]
     assert front["steps"] > 0 and front["rmse_m"] < 0.1  # exact boxes of a ball 0.6 m ahead
     assert np.isfinite(recorded["filter"]["rmse_m"]) and recorded["filter"]["rmse_m"] < 0.2
@@ -54,3 +63,5 @@ def test_perception_eval_with_oracle_boxes(tmp_path: Path) -> None:
         assert (tmp_path / name).is_file()
     with pytest.raises(ValueError, match="neither 'oracle' nor an existing detector file"):
         PerceptionEvalCfg(detector="missing.pt")
+    with pytest.raises(ValueError, match="noise_model must be one of"):
+        PerceptionEvalCfg(detector="oracle", noise_model="learned")

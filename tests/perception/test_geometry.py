@@ -9,6 +9,7 @@ import pytest
 from dexdribbler.perception.camera import FisheyeCamera
 from dexdribbler.perception.models import (
     box_center_and_size,
+    box_covariance,
     camera_rotation_from_mujoco_xyaxes,
     projection_intersection_position,
     viewing_angle_position,
@@ -93,3 +94,33 @@ def test_projection_plane_follows_gravity_on_a_pitched_body() -> None:
     level_body = projection_intersection_position(box, cam, rot_bc, pos_bc, radius - height)
     np.testing.assert_allclose(with_gravity, ball_b, atol=1e-3)
     assert not np.all(np.abs(level_body - ball_b) < 0.5)  # the paper's level-body plane: off by metres or NaN
+
+
+def test_box_covariance_of_a_linear_model_and_of_the_viewing_angle_model() -> None:
+    a = np.array([[1.0, 0.0, 2.0, 0.0], [0.0, -1.0, 0.0, 0.5], [1.0, 1.0, 1.0, 1.0]])
+    cov = box_covariance(lambda box: a @ box, np.array([1.0, 2.0, 3.0, 4.0]), 2.0, 0.1)
+    np.testing.assert_allclose(cov, 4.0 * a[:2] @ a[:2].T + 0.01 * np.eye(2), atol=1e-9)
+    robot = get_robot("go1")
+    spec = next(c for c in robot.cameras if c.name == "front_fisheye")
+    rot, pos, cam = camera_rotation_from_mujoco_xyaxes(spec.xyaxes), np.asarray(spec.pos_m), FisheyeCamera()
+    variances = []
+    for distance in (0.5, 1.0, 2.0):  # the ball straight ahead of the body, on the ground
+        ball_b = np.array([distance, 0.0, 0.09 - 0.28])
+        box = _ball_box(cam, rot.T @ (ball_b - pos), 0.09)
+        model = lambda b: viewing_angle_position(b, cam, rot, pos)  # noqa: E731
+        variances.append(np.trace(box_covariance(model, box, 2.0, 0.0)))
+    # the size-based distance error grows about with D^2 (its variance with D^4)
+    assert variances[0] < variances[1] < variances[2] and variances[2] > 20 * variances[1] / 4
+    assert np.isinf(box_covariance(lambda b: np.full(3, np.nan), np.zeros(4), 2.0, 0.0)).all()
+
+
+def test_a_box_at_the_image_border_or_the_lens_edge_is_cut() -> None:
+    cam = FisheyeCamera()
+    assert not cam.box_at_border(np.array([400.0, 350.0, 460.0, 410.0]))  # in the middle
+    assert cam.box_at_border(np.array([400.0, 0.5, 460.0, 40.0]))  # the top image edge
+    assert cam.box_at_border(np.array([880.0, 380.0, 927.0, 420.0]))  # the right image edge
+    # beyond the 105 degree circle (radius f * 1.833 = 495 px) along the diagonal
+    cx, cy = cam.principal_point
+    r = cam.focal_px * cam.max_theta_rad / np.sqrt(2)
+    assert cam.box_at_border(np.array([cx + r - 20, cy + r - 20, cx + r + 1, cy + r + 1]))
+    assert not cam.box_at_border(np.array([cx + r - 60, cy + r - 60, cx + r - 30, cy + r - 30]))

@@ -5,21 +5,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dexdribbler.perception.kalman import KalmanCfg
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.sim.robots import get_robot
 from tests.perception.test_geometry import _ball_box
 
 
-def test_observer_tracks_a_rolling_ball_from_noisy_boxes() -> None:
+def _track(
+    noise_model: str, ball: np.ndarray, vel: np.ndarray, steps: int = 150, box_noise_px: float = 3.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """A ball rolling at ``vel`` seen by both cameras through noisy boxes with 30 % dropped
+    frames: the filter's errors and each single model's (NaN where it had no box)."""
     robot = get_robot("go1")
     cams = (MountedCamera.from_robot(robot, "front_fisheye"), MountedCamera.from_robot(robot, "down_fisheye"))
-    observer = BallObserver(cams, dt_s=0.02)
+    observer = BallObserver(cams, dt_s=0.02, kalman=KalmanCfg(noise_model=noise_model, box_noise_px=box_noise_px))
     rng = np.random.default_rng(0)
     height = 0.28
-    ball = np.array([0.6, -0.2, 0.09 - height])
-    vel = np.array([-0.3, 0.4, 0.0])
     err_filter, err_streams = [], []
-    for _ in range(150):
+    for _ in range(steps):
         ball = ball + vel * 0.02
         detections = []
         for mount in cams:
@@ -27,7 +30,7 @@ def test_observer_tracks_a_rolling_ball_from_noisy_boxes() -> None:
             if center_cam[2] < 0.05 or rng.random() < 0.3:  # behind the camera, or a dropped frame
                 detections.append(None)
                 continue
-            box = _ball_box(mount.camera, center_cam, 0.09) + rng.normal(scale=3.0, size=4)  # 3 px box noise
+            box = _ball_box(mount.camera, center_cam, 0.09) + rng.normal(scale=box_noise_px, size=4)
             detections.append(Detection(box, confidence=float(rng.random())))
         estimate = observer.step((detections[0], detections[1]), vel + rng.normal(scale=0.1, size=3), height)
         if estimate is None:
@@ -35,14 +38,37 @@ def test_observer_tracks_a_rolling_ball_from_noisy_boxes() -> None:
         assert estimate[2] == 0.0
         err_filter.append(np.linalg.norm(estimate[:2] - ball[:2]))
         m = observer.measurements((detections[0], detections[1]), height).reshape(5, 2)[:4]
-        err_streams.append(np.linalg.norm(m - ball[:2], axis=1))  # NaN where that model had no box
-    filt, streams = np.array(err_filter), np.array(err_streams)
-    assert len(filt) > 100
-    assert filt[10:].mean() < 0.03
-    # on the steps where a single model measured, the filter is closer than that model
+        err_streams.append(np.linalg.norm(m - ball[:2], axis=1))
+    return np.array(err_filter), np.array(err_streams)
+
+
+def _beats_every_model(filt: np.ndarray, streams: np.ndarray) -> list[bool]:
+    """Per model: on the steps where it measured, is the filter closer on average?"""
+    out = []
     for k in range(4):
         have = np.isfinite(streams[10:, k])
-        assert filt[10:][have].mean() < streams[10:, k][have].mean(), k
+        out.append(bool(have.any()) and bool(filt[10:][have].mean() < streams[10:, k][have].mean()))
+    return out
+
+
+@pytest.mark.parametrize("noise_model", ["paper", "geometric"])
+def test_observer_tracks_a_rolling_ball_from_noisy_boxes(noise_model: str) -> None:
+    filt, streams = _track(noise_model, np.array([0.6, -0.2, 0.09 - 0.28]), np.array([-0.3, 0.4, 0.0]))
+    assert len(filt) > 100
+    assert filt[10:].mean() < 0.03
+    assert all(_beats_every_model(filt, streams))
+
+
+def test_geometric_noise_weights_each_model_by_its_geometry() -> None:
+    """A ball 1.2-2 m away: its size-based distance is poor (3 px of box error is 10-15 cm),
+    the front projection better. The paper's equal R averages them; the geometric R weights them
+    (0.060 m against 0.048 m when written)."""
+    ball, vel = np.array([1.2, 0.5, 0.09 - 0.28]), np.array([0.3, 0.2, 0.0])
+    paper, streams = _track("paper", ball, vel)
+    geometric, streams_g = _track("geometric", ball, vel)
+    np.testing.assert_array_equal(streams, streams_g)  # the same boxes
+    assert all(_beats_every_model(geometric, streams))
+    assert geometric[10:].mean() < 0.85 * paper[10:].mean()
 
 
 def test_unknown_camera_is_named() -> None:

@@ -165,3 +165,22 @@ def test_config_errors_name_the_value() -> None:
         ObservationCfg(action_lag_steps=3)
     with pytest.raises(ValueError, match="episode_length_s must be > 0"):
         dataclasses.replace(DribbleEnvCfg(), episode_length_s=0.0)
+
+
+def test_kickoff_starts_behind_the_ball_facing_the_command() -> None:
+    from dexdribbler.tasks.commands import KickoffCfg
+
+    env = make_env(64, **quiet_cfg(), kickoff=KickoffCfg(fraction=1.0, ball_distance_m=(0.4, 0.6), yaw_noise_rad=0.3))
+    s = read_snapshot(env.world, env.device)
+    moving = env.command_w.norm(dim=-1) > 0
+    direction = torch.atan2(env.command_w[:, 1], env.command_w[:, 0])
+    yaw_error = torch.atan2(torch.sin(s.yaw - direction), torch.cos(s.yaw - direction))
+    assert moving.sum() > 50 and yaw_error[moving].abs().max() <= 0.3 + 1e-4
+    assert yaw_error[moving].abs().max() > 0.1  # the noise is there
+    ahead = s.ball_pos_b[:, 0]  # body frame: the ball straight ahead of the base
+    assert ahead.min() >= 0.4 - 1e-3 and ahead.max() <= 0.6 + 1e-3 and s.ball_pos_b[:, 1].abs().max() < 1e-3
+    # none: the world's random starts (the ball somewhere around the robot)
+    plain = read_snapshot(make_env(64, **quiet_cfg()).world, env.device)
+    assert plain.ball_pos_b[:, 1].abs().max() > 0.2
+    with pytest.raises(ValueError, match="kickoff fraction must be in"):
+        KickoffCfg(fraction=1.5)

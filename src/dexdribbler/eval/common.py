@@ -190,18 +190,5 @@ def _observe_command(env: DribbleEnv, obs: TensorDict) -> TensorDict:
 def set_ball_ahead(env: DribbleEnv, distance_m: float, speed_mps: float = 0.0) -> torch.Tensor:
     """Put every ball ``distance_m`` in front of its robot, rolling forward at ``speed_mps``
     (0: at rest); returns the headings (N, 2)."""
-    w = env.world
-    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
-    quat = qpos[:, w.index.base_qpos][:, 3:7]
-    from dexdribbler.sim.world import yaw_from_quat
-
-    yaw = yaw_from_quat(quat)
-    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=1)
-    c, v = w.index.ball_qpos.start, w.index.ball_qvel.start
-    qpos[:, c : c + 2] = qpos[:, w.index.base_qpos][:, :2] + distance_m * heading
-    qvel[:, v : v + 6] = 0.0
-    radius = w.cfg.ball.radius_m
-    qvel[:, v : v + 2] = speed_mps * heading
-    qvel[:, v + 3], qvel[:, v + 4] = -qvel[:, v + 1] / radius, qvel[:, v] / radius  # rolling
-    w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
-    return heading.float().cpu()
+    heading = env.world.place_ball_ahead(env.world.all_envs(), distance_m, speed_mps)
+    return torch.from_numpy(heading).float()

@@ -66,10 +66,13 @@ def config_dict(cfg: object) -> dict[str, Any]:
 def train_cfg_from_state(state: dict[str, Any], **overrides: Any):
     """The TrainCfg a checkpoint was trained with, with ``overrides`` applied."""
     from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg
+    from dexdribbler.tasks.commands import KickoffCfg
 
     tc = dict(state["train_cfg"])
     model = ModelCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in tc["model"].items()})
-    return TrainCfg(**{**tc, "model": model, "ppo": PPOCfg(**tc["ppo"]), "resume": None, **overrides})
+    kick = {k: tuple(v) if isinstance(v, list) else v for k, v in tc.get("kickoff", {}).items()}  # older: none
+    nested = {"model": model, "ppo": PPOCfg(**tc["ppo"]), "kickoff": KickoffCfg(**kick)}
+    return TrainCfg(**{**tc, **nested, "resume": None, **overrides})
 
 
 def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):

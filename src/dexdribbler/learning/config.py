@@ -21,6 +21,7 @@ from typing import Literal
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.commands import KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
@@ -121,6 +122,8 @@ class TrainCfg:
         run_name: default: ``<method>_seed<seed>``.
         save_interval: checkpoint every this many iterations.
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
+        kickoff: share of training episodes that start behind the ball, facing the command
+            (``tasks/commands.py``; 0: every start random).
         model: networks.
         ppo: PPO hyper-parameters (default: the measured CPU profile, ``cpu_ppo``).
     """
@@ -139,6 +142,7 @@ class TrainCfg:
     run_name: str | None = None
     save_interval: int = 25
     keep_last: int = 3
+    kickoff: KickoffCfg = field(default_factory=KickoffCfg)
     model: ModelCfg = field(default_factory=ModelCfg)
     ppo: PPOCfg = field(default_factory=cpu_ppo)
 
@@ -161,9 +165,14 @@ class TrainCfg:
 
 
 def env_cfg_for(
-    method: str, terrain: str = "flat", base: DribbleEnvCfg | None = None, shaping: str = "preset"
+    method: str,
+    terrain: str = "flat",
+    base: DribbleEnvCfg | None = None,
+    shaping: str = "preset",
+    kickoff: KickoffCfg | None = None,
 ) -> DribbleEnvCfg:
-    """The dribbling task of one method preset (everything else identical)."""
+    """The dribbling task of one method preset (everything else identical); ``kickoff``
+    replaces the base's episode starts (training only)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
@@ -172,4 +181,4 @@ def env_cfg_for(
     targets = "reduced" if method == "dribblebot" else "full"
     observations = dataclasses.replace(base.observations, estimator_targets=targets)
     assert isinstance(observations, ObservationCfg)
-    return dataclasses.replace(base, shaping=shaping_cfg, observations=observations)
+    return dataclasses.replace(base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff)

@@ -106,10 +106,10 @@ class Trainer:
         seed = cfg.seed + self.rank
         torch.manual_seed(seed)
         np.random.seed(seed)
+        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, kickoff=cfg.kickoff)
         self.env = DribbleEnv(
-            env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping), cfg.num_envs, seed=seed, backend=cfg.backend,
-            threads=cfg.threads, device=cfg.device,
-        )  # fmt: skip
+            env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device
+        )
         self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
         self.run_dir = Path(cfg.log_dir) / cfg.name
         self.iteration = 0

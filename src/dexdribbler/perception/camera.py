@@ -73,3 +73,16 @@ class FisheyeCamera:
     def angle_of(self, pixel_distance: np.ndarray) -> np.ndarray:
         """theta = r / f: the angle a radial pixel distance spans."""
         return np.asarray(pixel_distance, dtype=float) / self.focal_px
+
+    def box_at_border(self, box: np.ndarray, margin_px: float = 2.0) -> bool:
+        """Does a box (x_min, y_min, x_max, y_max) reach the image's border or the edge of the
+        lens's field of view (within ``margin_px``)? Such a ball is cut: its box gives neither
+        its size nor its centre (both measurement models would be wrong). The lens edge test
+        uses the box's farthest corner, so a whole ball within about 0.4 of its radius of the
+        edge counts as cut too (conservative)."""
+        x0, y0, x1, y1 = (float(v) for v in box)
+        if x0 < margin_px or y0 < margin_px or x1 > self.width_px - margin_px or y1 > self.height_px - margin_px:
+            return True
+        cx, cy = self.principal_point
+        far_x, far_y = max(abs(x0 - cx), abs(x1 - cx)), max(abs(y0 - cy), abs(y1 - cy))
+        return bool(math.hypot(far_x, far_y) > self.focal_px * self.max_theta_rad - margin_px)

@@ -37,7 +37,7 @@ class BallNet(nn.Module):
 
     def __init__(self, width: int = 24) -> None:
         super().__init__()
-        w = width
+        w = self.width = width
         self.stem = nn.Sequential(_block(3, 16, 2), _block(16, w, 2), _block(w, w))  # stride 4
         self.mid = nn.Sequential(_block(w, 2 * w, 2), _block(2 * w, 2 * w))  # stride 8
         self.deep = nn.Sequential(_block(2 * w, 64, 2), _block(64, 64))  # stride 16
@@ -168,8 +168,12 @@ def to_input(images: np.ndarray) -> torch.Tensor:
 class BallDetector:
     """A trained :class:`BallNet` for inference: RGB frames in, scored boxes out."""
 
-    def __init__(self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3) -> None:
+    def __init__(
+        self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3, validation: dict | None = None
+    ) -> None:
         self.net = net.eval()
+        self.validation = validation or {}
+        """The checkpoint's validation metrics (AP, box-corner error in px of its images)."""
         self.width, self.height = image_size
         self.min_score = min_score
 
@@ -183,7 +187,7 @@ class BallDetector:
             raise ValueError(f"{path!r} is not a dexdribbler detector checkpoint (format {FORMAT!r})")
         net = BallNet(width=state["width"])
         net.load_state_dict(state["state_dict"])
-        return BallDetector(net, tuple(state["image_size"]), min_score)
+        return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"))
 
     @torch.inference_mode()
     def detect(self, images: np.ndarray) -> list[tuple[np.ndarray, float] | None]:

@@ -7,10 +7,12 @@
    randomised camera frame rate, and the observer fuses the two geometric models of each
    camera with the estimated ball velocity. The estimator's velocity is stood in for by the
    true body-frame ball velocity plus N(0, 0.3 m/s) noise per axis, the noise of the filter's
-   velocity rows (R = 0.1). Reported: horizontal RMSE in the body frame of each single
-   measurement (two models x two cameras) on the steps it measured, of the filter on the same
-   steps and on all steps, detection, drop and occlusion counts, and a plot of estimate
-   against truth over time.
+   velocity rows (R = 0.1); the body velocity (also an estimator output) and the gyro turn it
+   into the rate of change of the body-frame position (``observer.relative_velocity_b``).
+   Reported: horizontal RMSE in the body frame of each single measurement (two models x two
+   cameras, the boxes the observer uses) on the steps it measured, of the filter on the same
+   steps and on all steps, detection, drop, occlusion and cut-box counts, and a plot of
+   estimate against truth over time.
 2. **In the loop.** The same policy's ATE over a few envs, once with the ball observation
    from ground truth and once from images -> detector -> filter (the newest history row's
    ball slice is overwritten before the policy acts), same seeds; the difference is
@@ -60,13 +62,15 @@ class PerceptionPipeline:
         face_px: cube-map face resolution.
         frame_drops: drop camera frames with each env's randomised frame rate.
         seed: seed of frame drops and velocity noise.
-        gate_chi2: the filter's chi^2 gate (None: the paper's ungated filter).
+        kalman: the filter's settings (default: the paper's R with a chi^2 gate of 13.8).
+        border_margin_px: the observer drops boxes this close to the image border (None: keeps all).
         count_truth: also render the ball's mask to count hidden, missed and false boxes.
     """
 
     def __init__(
         self, env: DribbleEnv, detector: BallDetector | None, scale: float = 0.5, face_px: int = 256,
-        frame_drops: bool = True, seed: int = 0, gate_chi2: float | None = 13.8, count_truth: bool = True,
+        frame_drops: bool = True, seed: int = 0, kalman: KalmanCfg | None = None, count_truth: bool = True,
+        border_margin_px: float | None = 2.0,
     ) -> None:  # fmt: skip
         import mujoco
 
@@ -80,11 +84,14 @@ class PerceptionPipeline:
             FisheyeRenderer(world.model, m, n, face_px, scale) for m, n in zip(self.mounts, CAMERAS, strict=True)
         ]
         radius, pair = world.cfg.ball.radius_m, (self.mounts[0], self.mounts[1])
-        kalman = KalmanCfg(gate_chi2=gate_chi2)
-        self.observers = [BallObserver(pair, env.dt_s, radius, kalman) for _ in range(env.num_envs)]
+        kalman = kalman or KalmanCfg(gate_chi2=13.8)
+        self.observers = [
+            BallObserver(pair, env.dt_s, radius, kalman, border_margin_px=border_margin_px) for _ in range(env.num_envs)
+        ]
         self.frame_drops, self.count_truth = frame_drops, count_truth
         self.rng = np.random.default_rng(seed)
-        self.counts = {"frames": 0, "dropped": 0, "hidden": 0, "detected": 0, "missed_visible": 0, "false": 0}
+        self.counts = {"frames": 0, "dropped": 0, "hidden": 0, "detected": 0, "missed_visible": 0, "false": 0,
+                       "cut_at_border": 0}  # fmt: skip
 
     def _set_state(self, env_id: int) -> None:
         backend = self.env.world.backend
@@ -126,11 +133,16 @@ class PerceptionPipeline:
         quat = world.base_quat_w[env_id : env_id + 1]
         vel_b = quat_rotate_inverse(quat, world.ball_vel_w[env_id : env_id + 1].to(quat.dtype))[0].cpu().numpy()
         estimated = vel_b + self.rng.normal(0.0, VELOCITY_NOISE_MPS, size=3)
+        base_vel_b = world.base_lin_vel_b[env_id].cpu().numpy()  # the estimator's target; its error is in `estimated`
+        gyro_b = world.base_ang_vel_b[env_id].cpu().numpy()
         height = float(world.base_pos_w[env_id, 2] - world.ground_height_at_base[env_id])
         up_b = -world.projected_gravity_b[env_id].cpu().numpy()  # what the IMU gives on the robot
         observer = self.observers[env_id]
+        self.counts["cut_at_border"] += sum(
+            d is not None and observer.cut(d, c) for d, c in zip(detections, self.mounts, strict=True)
+        )
         measured = observer.measurements((detections[0], detections[1]), height, up_b)
-        estimate = observer.step((detections[0], detections[1]), estimated, height, up_b)
+        estimate = observer.step((detections[0], detections[1]), estimated, height, up_b, base_vel_b, gyro_b)
         return {"estimate_b": estimate, "measurements": measured[:8].reshape(4, 2)}
 
     def observe_hook(self, env: DribbleEnv, obs: TensorDict) -> TensorDict:
@@ -161,6 +173,13 @@ class PerceptionEvalCfg:
         frame_drops: drop frames with the env's randomised camera frame rate.
         gate_chi2: the filter's chi^2 gate per 2-value measurement (13.8: chi^2(2) at 99.9 %;
             None: the paper's ungated filter).
+        noise_model: ``paper`` (constant R) or ``geometric`` (each position's R from its box
+            through its model; ``perception/kalman.py``).
+        border_margin_px: drop boxes within this many px of the image border or of the lens's
+            field of view (a cut ball); None keeps every box (the paper).
+        box_noise_px: the geometric R's box-corner error (px of the 928 x 800 image); None:
+            the detector's own, measured on its validation images during training (its
+            checkpoint's ``val.corner_rmse_px``, scaled to the full image); the oracle: 1 px.
         loop_envs: envs of the in-the-loop ATE comparison (0 skips it).
         loop_seconds: length of each in-the-loop ATE run (s).
         face_px: cube-map face resolution.
@@ -175,6 +194,9 @@ class PerceptionEvalCfg:
     ball_speed_mps: float = 0.5
     frame_drops: bool = True
     gate_chi2: float | None = 13.8
+    noise_model: str = "geometric"
+    box_noise_px: float | None = None
+    border_margin_px: float | None = 2.0
     loop_envs: int = 2
     loop_seconds: float = 10.0
     face_px: int = 256
@@ -187,15 +209,26 @@ class PerceptionEvalCfg:
                 raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
         if self.loop_envs < 0:
             raise ValueError(f"--loop-envs must be >= 0, got {self.loop_envs}")
+        self.kalman()  # checks the filter settings before anything runs
         if self.detector != "oracle" and not Path(self.detector).is_file():
             raise ValueError(f"--detector {self.detector!r} is neither 'oracle' nor an existing detector file")
 
+    def kalman(self, detector_box_noise_px: float = 1.0) -> KalmanCfg:
+        noise = detector_box_noise_px if self.box_noise_px is None else self.box_noise_px
+        return KalmanCfg(gate_chi2=self.gate_chi2, noise_model=self.noise_model, box_noise_px=noise)
 
-def _load_detector(cfg: PerceptionEvalCfg) -> tuple[BallDetector | None, float]:
+
+def _load_detector(cfg: PerceptionEvalCfg) -> tuple[BallDetector | None, float, KalmanCfg]:
+    """The detector (None: the oracle), its image scale and the filter settings for it."""
     if cfg.detector == "oracle":
-        return None, 0.5
+        return None, 0.5, cfg.kalman()
     detector = BallDetector.load(cfg.detector)
-    return detector, detector.width / FisheyeCamera().width_px
+    scale = detector.width / FisheyeCamera().width_px
+    noise = detector.validation.get("corner_rmse_px")
+    if cfg.box_noise_px is None and cfg.noise_model == "geometric" and noise is None:
+        raise ValueError(f"detector {cfg.detector!r} records no box-corner error (trained before it was measured); "
+                         "pass --box-noise-px (its `perception score` corner_rmse_px / image scale)")  # fmt: skip
+    return detector, scale, cfg.kalman(float(noise) / scale if noise is not None else 1.0)
 
 
 def _rmse(errors: np.ndarray) -> float:
@@ -211,8 +244,17 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
     policy = load_eval_policy(spec, env, cfg.seed)
     heading = set_ball_ahead(env, cfg.ball_distance_m, cfg.ball_speed_mps)
     env.reset_history()
-    detector, scale = _load_detector(cfg)
-    pipe = PerceptionPipeline(env, detector, scale, cfg.face_px, cfg.frame_drops, cfg.seed, cfg.gate_chi2)
+    detector, scale, kalman = _load_detector(cfg)
+    pipe = PerceptionPipeline(
+        env,
+        detector,
+        scale,
+        cfg.face_px,
+        cfg.frame_drops,
+        cfg.seed,
+        kalman,
+        border_margin_px=cfg.border_margin_px,
+    )
     steps = round(cfg.seconds / env.dt_s)
     truth, estimates, measured = [], [], []
     obs, start = env.get_observations(), time.perf_counter()
@@ -245,6 +287,7 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
     filter_rmse = _rmse(est_a[valid] - truth_a[valid])
     beats = all(r["filter_rmse_same_steps_m"] < r["rmse_m"] for r in rows.values() if r["steps"])
     return {
+        "box_noise_px": kalman.box_noise_px,
         "models": rows,
         "filter": {"steps": int(valid.sum()), "rmse_m": filter_rmse},
         "filter_beats_every_model": bool(beats),
@@ -264,12 +307,14 @@ def in_the_loop(cfg: PerceptionEvalCfg) -> dict[str, object]:
     from dexdribbler.eval.experiments import run_ate
 
     spec = resolve_policy_spec(cfg.policy)
-    detector, scale = _load_detector(cfg)
+    detector, scale, kalman = _load_detector(cfg)
     pipes: list[PerceptionPipeline] = []
 
     def perceived(env: DribbleEnv):
         pipes.append(
-            PerceptionPipeline(env, detector, scale, cfg.face_px, cfg.frame_drops, cfg.seed, cfg.gate_chi2, False)
+            PerceptionPipeline(
+                env, detector, scale, cfg.face_px, cfg.frame_drops, cfg.seed, kalman, False, cfg.border_margin_px
+            )
         )
         return pipes[-1].observe_hook
 
@@ -314,9 +359,12 @@ def _plot(result: dict[str, object], path: Path) -> None:
 
 
 def _markdown(cfg: PerceptionEvalCfg, recorded: dict, loop: dict | None) -> str:
+    noise = f" (box noise {recorded['box_noise_px']:.1f} px)" if cfg.noise_model == "geometric" else ""
     lines = [f"# Perception evaluation (detector: `{cfg.detector}`, policy: `{cfg.policy}`)", "",
              f"Recorded run: {cfg.seconds:g} s, ball {cfg.ball_distance_m:g} m ahead rolling at "
-             f"{cfg.ball_speed_mps:g} m/s, frame drops {'on' if cfg.frame_drops else 'off'}.", "",
+             f"{cfg.ball_speed_mps:g} m/s, frame drops {'on' if cfg.frame_drops else 'off'}; filter: R "
+             f"{cfg.noise_model}{noise}"
+             + f", gate {cfg.gate_chi2}, border margin {cfg.border_margin_px} px.", "",
              "| measurement | steps | RMSE (m) | filter RMSE on the same steps (m) |",
              "| --- | --- | --- | --- |"]  # fmt: skip
     for name, r in recorded["models"].items():

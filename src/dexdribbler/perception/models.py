@@ -21,6 +21,8 @@ frame, and position t_bc).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from dexdribbler.perception.camera import FisheyeCamera
@@ -71,6 +73,31 @@ def projection_intersection_position(
         t = (ball_center_z_b - pos_bc @ up) / (ray_b @ up)
     t = np.where(t > 0, t, np.nan)
     return pos_bc + ray_b * t[..., None]
+
+
+def box_covariance(
+    model: Callable[[np.ndarray], np.ndarray],
+    box: np.ndarray,
+    box_noise_px: float,
+    floor_m: float,
+    step_px: float = 0.5,
+) -> np.ndarray:
+    """2 x 2 covariance of a model's horizontal position, Sigma = J J^T sigma_px^2 + floor^2 I.
+
+    ``model`` maps a box (x_min, y_min, x_max, y_max) to a body-frame position (3,); J (2 x 4)
+    is its central finite-difference Jacobian (``step_px``) with respect to the four corners,
+    each with an independent error of ``box_noise_px``. A position the model cannot give
+    (NaN, e.g. a ray that misses the plane) or an unbounded one gets an infinite variance.
+    """
+    b = np.asarray(box, dtype=float)
+    jacobian = np.empty((2, 4))
+    for k in range(4):
+        delta = np.zeros(4)
+        delta[k] = step_px
+        jacobian[:, k] = (model(b + delta)[:2] - model(b - delta)[:2]) / (2.0 * step_px)
+    if not np.isfinite(jacobian).all():
+        return np.full((2, 2), np.inf)
+    return box_noise_px**2 * jacobian @ jacobian.T + floor_m**2 * np.eye(2)
 
 
 def camera_rotation_from_mujoco_xyaxes(xyaxes: tuple[float, ...]) -> np.ndarray:

@@ -28,6 +28,7 @@ from dexdribbler.perception.detector import (
     average_precision,
     decode,
     encode,
+    iou,
     loss,
     to_input,
 )
@@ -39,7 +40,8 @@ class DetectorTrainCfg:
     """``dexdribbler perception train``.
 
     Attributes:
-        data: a ``perception dataset`` folder.
+        data: one or more ``perception dataset`` folders (of one image size); their train
+            splits train, their val splits pick the best epoch.
         out: folder for detector.pt, detector.onnx, metrics.json and training.csv.
         epochs: passes over the training split.
         batch_size: images per step.
@@ -49,9 +51,11 @@ class DetectorTrainCfg:
         threads: torch threads (default: torch's choice).
         test_data: optional second dataset (another seed) for a test AP that no choice
             during training has seen (the validation split picks the best epoch).
+        init: start from this detector.pt (fine-tuning; its width is used) instead of
+            random weights.
     """
 
-    data: str = "perception_data"
+    data: tuple[str, ...] = ("perception_data",)
     out: str = "perception_detector"
     epochs: int = 30
     batch_size: int = 16
@@ -60,13 +64,30 @@ class DetectorTrainCfg:
     seed: int = 0
     threads: int | None = None
     test_data: str | None = None
+    init: str | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.data, str):
+            self.data = (self.data,)
+        if not self.data:
+            raise ValueError("--data needs at least one dataset folder")
+        if self.init is not None and not Path(self.init).is_file():
+            raise ValueError(f"--init {self.init!r} is not a file")
         for name in ("epochs", "batch_size", "width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
         if self.learning_rate <= 0:
             raise ValueError(f"--learning-rate must be > 0, got {self.learning_rate}")
+
+
+def load_splits(folders: tuple[str, ...], split: str | None) -> tuple[np.ndarray, list[np.ndarray | None], list[str]]:
+    """:func:`load_split` of several dataset folders, concatenated (one image size)."""
+    parts = [load_split(Path(folder), split) for folder in folders]
+    sizes = {part[0].shape[1:3] for part in parts}
+    if len(sizes) > 1:
+        raise ValueError(f"dataset folders {folders} hold images of different sizes {sorted(sizes)}")
+    images = np.concatenate([part[0] for part in parts])
+    return images, [b for part in parts for b in part[1]], [c for part in parts for c in part[2]]
 
 
 def load_split(data: Path, split: str | None) -> tuple[np.ndarray, list[np.ndarray | None], list[str]]:
@@ -102,14 +123,22 @@ def _augment(
 
 @torch.inference_mode()
 def evaluate(net: BallNet, images: np.ndarray, boxes: list[np.ndarray | None], batch: int = 32) -> dict[str, float]:
-    """AP@0.5 and AP@0.5:0.95 (COCO's mean over 10 thresholds) on held-out images."""
+    """AP@0.5 and AP@0.5:0.95 (COCO's mean over 10 thresholds) on held-out images, and the
+    RMS error of the box corners (px of these images) of the best detection where it
+    matches the true box with IoU >= 0.5: the box noise the observer's geometric R needs."""
     net.eval()
     detections = []
     for start in range(0, len(images), batch):
         detections += decode(net(to_input(images[start : start + batch])), k=5)
     ap50 = average_precision(detections, boxes, 0.5)
     coco = float(np.mean([average_precision(detections, boxes, t) for t in np.arange(0.5, 0.96, 0.05)]))
-    return {"ap50": ap50, "ap50_95": coco}
+    corner_errors = [
+        dets[0][0] - truth
+        for dets, truth in zip(detections, boxes, strict=True)
+        if truth is not None and dets and iou(dets[0][0], truth) >= 0.5
+    ]
+    corner_rmse = float(np.sqrt(np.mean(np.square(corner_errors)))) if corner_errors else float("nan")
+    return {"ap50": ap50, "ap50_95": coco, "corner_rmse_px": corner_rmse}
 
 
 def cpu_time_per_frame_ms(net: BallNet, height: int, width: int, repeats: int = 20) -> float:
@@ -140,13 +169,21 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    data, out = Path(cfg.data), Path(cfg.out)
-    train_images, train_boxes, _ = load_split(data, "train")
-    val_images, val_boxes, val_cameras = load_split(data, "val")
+    out = Path(cfg.out)
+    train_images, train_boxes, _ = load_splits(cfg.data, "train")
+    val_images, val_boxes, val_cameras = load_splits(cfg.data, "val")
     height, width = train_images.shape[1:3]
     if height % 8 or width % 8:
         raise ValueError(f"image size {width} x {height} px must be a multiple of 8 (the detector's stride)")
-    net = BallNet(width=cfg.width)
+    if cfg.init is None:
+        net, net_width = BallNet(width=cfg.width), cfg.width
+    else:
+        start_from = BallDetector.load(cfg.init)
+        if (start_from.width, start_from.height) != (width, height):
+            raise ValueError(f"--init {cfg.init!r} takes {start_from.width} x {start_from.height} px images, "
+                             f"the data is {width} x {height}")  # fmt: skip
+        net, net_width = start_from.net, start_from.net.width
+        net.train()
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
     steps_per_epoch = max(1, len(train_images) // cfg.batch_size)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
@@ -172,7 +209,7 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         rows.append({"epoch": epoch, **{f"loss_{k}": v for k, v in totals.items()}, **metrics, "wall_s": elapsed})
         if metrics["ap50"] > best:
             best = metrics["ap50"]
-            state = {"format": FORMAT, "state_dict": net.state_dict(), "width": cfg.width,
+            state = {"format": FORMAT, "state_dict": net.state_dict(), "width": net_width,
                      "image_size": [width, height], "epoch": epoch, "val": metrics}  # fmt: skip
             with atomic_path(out / "detector.pt") as tmp:
                 torch.save(state, tmp)

@@ -249,6 +249,32 @@ class World:
         qvel[:, v + 4] = qvel[:, v] / ball.radius_m
         return torch.from_numpy(qpos), torch.from_numpy(qvel)
 
+    def place_ball_ahead(
+        self, env_ids: np.ndarray, distance_m: np.ndarray | float, speed_mps: float = 0.0,
+        yaw_rad: np.ndarray | None = None,
+    ) -> np.ndarray:  # fmt: skip
+        """Put the ball of each env ``distance_m`` in front of its robot, rolling forward at
+        ``speed_mps``; with ``yaw_rad``, first turn the robot (level, as after a reset) to that
+        heading. Returns the headings (n, 2) in the world frame."""
+        ids = np.asarray(env_ids, dtype=np.int64)
+        qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
+        b, c, v = self.index.base_qpos.start, self.index.ball_qpos.start, self.index.ball_qvel.start
+        if yaw_rad is not None:
+            yaw = np.asarray(yaw_rad, dtype=np.float64)
+            qpos[:, b + 3 : b + 7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+        w, z = qpos[:, b + 3], qpos[:, b + 6]
+        x, y = qpos[:, b + 4], qpos[:, b + 5]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
+        ground = self.terrain.height_at(qpos[:, c], qpos[:, c + 1])
+        qpos[:, c + 2] = self.cfg.ball.radius_m + ground + 0.005
+        qvel[:, v : v + 6] = 0.0
+        qvel[:, v : v + 2] = speed_mps * heading
+        qvel[:, v + 3], qvel[:, v + 4] = -qvel[:, v + 1] / self.cfg.ball.radius_m, qvel[:, v] / self.cfg.ball.radius_m
+        self._modify_state(ids, qpos, qvel)
+        return heading
+
     # ------------------------------------------------------------------ step
     def step(self, joint_targets_rad: torch.Tensor) -> np.ndarray:
         """Advance all envs by one control step with the given joint targets.

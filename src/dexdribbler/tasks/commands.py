@@ -3,6 +3,11 @@
 (vx, vy) in the world frame, uniform in [-1.5, 1.5]^2 (paper DR table); a command slower
 than 0.2 m/s is set to 0 so that standing still with the ball is trained; resampled every
 10 s of a 40 s episode.
+
+Kick-offs (ours; the paper and the released code are silent on how episodes start): a
+fraction of episodes starts with the robot facing its first command's direction and the ball
+just ahead of it, so that walking forward moves the ball as commanded. The rest start from
+the world's random robot heading and ball offset. Commands stay uniform in the world frame.
 """
 
 from __future__ import annotations
@@ -32,6 +37,33 @@ class CommandCfg:
             raise ValueError(f"vel_range_mps={self.vel_range_mps}: low must be <= high")
         if self.resample_interval_s <= 0:
             raise ValueError(f"resample_interval_s must be > 0, got {self.resample_interval_s}")
+
+
+@dataclass(frozen=True)
+class KickoffCfg:
+    """Episode starts behind the ball.
+
+    Attributes:
+        fraction: share of episodes that start with a kick-off (0 disables).
+        ball_distance_m: range of the ball's distance in front of the base (m).
+        yaw_noise_rad: the robot faces the command direction within +- this (rad).
+    """
+
+    fraction: float = 0.0
+    ball_distance_m: tuple[float, float] = (0.4, 0.6)
+    yaw_noise_rad: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction <= 1.0:
+            raise ValueError(f"kickoff fraction must be in [0, 1], got {self.fraction}")
+        low, high = self.ball_distance_m
+        if not 0.0 < low <= high:
+            raise ValueError(f"kickoff ball_distance_m={self.ball_distance_m}: need 0 < low <= high")
+
+
+def kickoff_yaw(command_w: torch.Tensor, noise_rad: torch.Tensor) -> torch.Tensor:
+    """Heading (n,) of a kick-off: the command's direction (any for a zero command) + noise."""
+    return torch.atan2(command_w[:, 1], command_w[:, 0]) + noise_rad
 
 
 def sample_commands(n: int, cfg: CommandCfg, generator: torch.Generator) -> torch.Tensor:

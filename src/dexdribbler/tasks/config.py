@@ -9,7 +9,7 @@ from dexdribbler.guidance.feedback import GuidanceCfg
 from dexdribbler.guidance.raibert import RaibertCfg
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.world import WorldCfg
-from dexdribbler.tasks.commands import CommandCfg
+from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
 from dexdribbler.tasks.gait import GaitCfg
 from dexdribbler.tasks.rewards import RewardCfg
 from dexdribbler.tasks.terminations import TerminationCfg
@@ -71,6 +71,7 @@ class DribbleEnvCfg:
         world: robot, ball, terrain, physics, domain randomisation.
         episode_length_s: episode duration (40 s).
         commands: ball-velocity commands.
+        kickoff: episodes that start behind the ball, facing the command.
         gait: gait timing reference.
         observations: observation realism and layout.
         actions: action scaling.
@@ -84,6 +85,7 @@ class DribbleEnvCfg:
     world: WorldCfg = field(default_factory=WorldCfg)
     episode_length_s: float = 40.0
     commands: CommandCfg = field(default_factory=CommandCfg)
+    kickoff: KickoffCfg = field(default_factory=KickoffCfg)
     gait: GaitCfg = field(default_factory=GaitCfg)
     observations: ObservationCfg = field(default_factory=ObservationCfg)
     actions: ActionCfg = field(default_factory=ActionCfg)

@@ -24,7 +24,7 @@ from dexdribbler.guidance.shaping import shape, shaping_factor
 from dexdribbler.sim.world import World
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
-from dexdribbler.tasks.commands import sample_commands
+from dexdribbler.tasks.commands import kickoff_yaw, sample_commands
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.gait import advance_gait_index, clock_inputs, desired_contact_states, foot_indices
 from dexdribbler.tasks.layout import critic_terms, estimator_terms
@@ -126,6 +126,7 @@ class DribbleEnv(VecEnv):
     def reset_all(self) -> TensorDict:
         ids = torch.arange(self.num_envs, device=self.device)
         self.world.reset()
+        self._start_episodes(ids)
         self._reset_buffers(ids, read_snapshot(self.world, self.device))
         return self.get_observations()
 
@@ -177,6 +178,7 @@ class DribbleEnv(VecEnv):
             log.update(self._episode_log(reset_ids, causes))
             world_ids = reset_ids[~unstable[reset_ids]].cpu().numpy()  # the world reset unstable envs itself
             self.world.reset(world_ids)
+            self._start_episodes(reset_ids)
             s.update_rows(reset_ids, read_snapshot(self.world, self.device, reset_ids))
             self._reset_buffers(reset_ids, s)
         obs = self._observations(s, add_to_history=True)
@@ -347,10 +349,26 @@ class DribbleEnv(VecEnv):
         )
 
     # ------------------------------------------------------------------ resets
+    def _start_episodes(self, ids: torch.Tensor) -> None:
+        """First commands of new episodes, and the kick-offs among them (``tasks/commands.py``)."""
+        cfg, n = self.cfg, len(ids)
+        self.command_w[ids] = sample_commands(n, cfg.commands, self.generator).to(self.device)
+        kick = cfg.kickoff
+        if kick.fraction <= 0.0:
+            return
+        chosen = torch.rand(n, generator=self.generator) < kick.fraction
+        if not chosen.any():
+            return
+        m = int(chosen.sum())
+        noise = (2.0 * torch.rand(m, generator=self.generator) - 1.0) * kick.yaw_noise_rad
+        low, high = kick.ball_distance_m
+        distance = low + (high - low) * torch.rand(m, generator=self.generator)
+        kick_ids = ids.cpu()[chosen]
+        yaw = kickoff_yaw(self.command_w[kick_ids.to(self.device)].cpu(), noise)
+        self.world.place_ball_ahead(kick_ids.numpy(), distance.double().numpy(), 0.0, yaw.double().numpy())
+
     def _reset_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
-        n = len(ids)
         self.episode_length_buf[ids] = 0
-        self.command_w[ids] = sample_commands(n, self.cfg.commands, self.generator).to(self.device)
         self.gait_index[ids] = 0.0
         self.integral_w[ids] = 0.0
         self.last_action[ids] = 0.0
