@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from dexdribbler.perception.detector import STRIDE, BallNet, average_precision, decode, encode, iou, loss
+from dexdribbler.perception.detector import STRIDE, BallNet, average_precision, decode, encode, infer, iou, loss
 
 
 def _perfect_output(boxes: list[np.ndarray | None], height: int, width: int) -> torch.Tensor:
@@ -79,3 +79,28 @@ def test_a_few_steps_fit_a_synthetic_ball() -> None:
     assert float(losses["total"]) < 0.5 * first
     net.eval()
     assert average_precision(decode(net(x), k=3), boxes, 0.5) > 0.5
+
+
+def test_flip_test_is_mirror_consistent_and_keeps_a_symmetric_box() -> None:
+    torch.manual_seed(0)
+    net = BallNet(width=8).eval()
+    images = torch.rand(2, 3, 64, 96)
+    with torch.no_grad():
+        a, b = infer(net, images, flip=True), infer(net, images.flip(-1), flip=True)
+        plain = infer(net, images)
+    torch.testing.assert_close(torch.sigmoid(a[:, 0]), torch.sigmoid(b[:, 0]).flip(-1), atol=1e-5, rtol=0)
+    torch.testing.assert_close(torch.sigmoid(a[:, 1]), 1.0 - torch.sigmoid(b[:, 1]).flip(-1), atol=1e-5, rtol=0)
+    torch.testing.assert_close(a[:, 3:5], b[:, 3:5].flip(-1), atol=1e-5, rtol=0)
+    assert not torch.allclose(a, plain)
+    # a network that finds the ball exactly in the image and in its mirror: the same box back
+    box = np.array([31.0, 20.0, 51.0, 36.0])  # centre x 41: inside a cell, as is its mirror (55)
+    mirror_box = np.array([96 - box[2], box[1], 96 - box[0], box[3]])
+    image = torch.zeros(1, 3, 64, 96)
+    image[..., 0] = 1.0  # marks the unmirrored image
+
+    def exact(x: torch.Tensor) -> torch.Tensor:
+        return _perfect_output([box if x[0, 0, 0, 0] == 1.0 else mirror_box], 64, 96)
+
+    found, score = decode(infer(exact, image, flip=True), k=1)[0][0]  # type: ignore[arg-type]
+    np.testing.assert_allclose(found, box, atol=1e-2)
+    assert score > 0.99

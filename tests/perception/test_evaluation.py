@@ -12,7 +12,7 @@ import torch
 
 from dexdribbler.cli import main
 from dexdribbler.perception.dataset import DatasetCfg, generate
-from dexdribbler.perception.detector import BallDetector
+from dexdribbler.perception.detector import BallDetector, infer
 from dexdribbler.perception.evaluation import PerceptionEvalCfg
 from dexdribbler.perception.evaluation import main as perception_eval
 
@@ -27,8 +27,8 @@ def test_train_detect_and_onnx_on_a_tiny_dataset(tmp_path: Path) -> None:
     detector = BallDetector.load(str(model / "detector.pt"))
     frame = torch.rand(1, 3, detector.height, detector.width)
     session = ort.InferenceSession(str(model / "detector.onnx"), providers=["CPUExecutionProvider"])
-    onnx_out = session.run(None, {"image": frame.numpy()})[0]
-    np.testing.assert_allclose(onnx_out, detector.net(frame).detach().numpy(), atol=1e-4)
+    onnx_out = session.run(None, {"image": frame.numpy()})[0]  # the flip test is inside the graph
+    np.testing.assert_allclose(onnx_out, infer(detector.net, frame, flip=True).detach().numpy(), atol=1e-4)
     images = sorted(str(p) for p in (data / "images").rglob("*.png"))[:2]
     assert main(["perception", "detect", "--model", str(model / "detector.pt"), "--images", *images,
                  "--out", str(tmp_path / "det")]) == 0  # fmt: skip
@@ -61,6 +61,15 @@ def test_perception_eval_with_oracle_boxes(tmp_path: Path) -> None:
     assert np.isfinite(loop["ate_perceived_mps"]) and np.isfinite(loop["ate_ground_truth_mps"])
     for name in ("perception_eval.json", "estimate_vs_truth.png", "summary.md"):
         assert (tmp_path / name).is_file()
+    # the observer alone, replayed on the recorded boxes: the same settings give the same track
+    again = perception_eval(PerceptionEvalCfg(replay=str(tmp_path / "perception_eval.json"), out=str(tmp_path / "r")))
+    assert again["recorded"]["filter"]["rmse_m"] == pytest.approx(recorded["filter"]["rmse_m"], abs=1e-12)
+    assert again["in_the_loop"] is None
+    replayed = str(tmp_path / "perception_eval.json")
+    loose_cfg = PerceptionEvalCfg(replay=replayed, noise_model="paper", process_noise=(1.0, 1.0, 1.0, 1.0),
+                                  out=str(tmp_path / "r2"))  # fmt: skip
+    loose = perception_eval(loose_cfg)
+    assert loose["recorded"]["filter"]["rmse_m"] != pytest.approx(recorded["filter"]["rmse_m"], abs=1e-6)
     with pytest.raises(ValueError, match="neither 'oracle' nor an existing detector file"):
         PerceptionEvalCfg(detector="missing.pt")
     with pytest.raises(ValueError, match="noise_model must be one of"):

@@ -122,5 +122,8 @@ def test_a_box_at_the_image_border_or_the_lens_edge_is_cut() -> None:
     # beyond the 105 degree circle (radius f * 1.833 = 495 px) along the diagonal
     cx, cy = cam.principal_point
     r = cam.focal_px * cam.max_theta_rad / np.sqrt(2)
-    assert cam.box_at_border(np.array([cx + r - 20, cy + r - 20, cx + r + 1, cy + r + 1]))
-    assert not cam.box_at_border(np.array([cx + r - 60, cy + r - 60, cx + r - 30, cy + r - 30]))
+    assert cam.box_at_border(np.array([cx + r - 15, cy + r - 15, cx + r + 5, cy + r + 5]))  # reaches the circle
+    # a whole 30 px ball whose box corner, not the ball, lies beyond the circle: not cut
+    d = (cam.focal_px * cam.max_theta_rad - 15.0 - 4.0) / np.sqrt(2)  # ball centre 19 px inside the edge
+    assert not cam.box_at_border(np.array([cx + d - 15, cy + d - 15, cx + d + 15, cy + d + 15]))
+    assert np.hypot(d + 15, d + 15) > cam.focal_px * cam.max_theta_rad  # (its corner is outside)

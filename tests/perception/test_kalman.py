@@ -15,8 +15,9 @@ def _information_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarr
     return post @ (np.linalg.inv(P) @ x + H.T @ np.linalg.inv(R) @ z), post
 
 
+@pytest.mark.parametrize("per_step_noise", [False, True])
 @pytest.mark.parametrize("missing", [[], [0, 1], [2, 3, 4, 5, 6, 7], [8, 9], list(range(8))])
-def test_update_equals_the_information_form(missing: list[int]) -> None:
+def test_update_equals_the_information_form(missing: list[int], per_step_noise: bool) -> None:
     rng = np.random.default_rng(len(missing))
     for _ in range(20):
         kf = BallKalmanFilter(dt_s=0.02)
@@ -28,11 +29,15 @@ def test_update_equals_the_information_form(missing: list[int]) -> None:
         x_prior, P_prior = kf.x.copy(), kf.P.copy()
         z = rng.normal(size=10)
         z[missing] = np.nan
-        kf.update(z)
+        R = kf.R
+        if per_step_noise:  # a geometric R: correlated 2 x 2 blocks, one per measurement
+            R = np.zeros((10, 10))
+            for start in range(0, 10, 2):
+                B = rng.normal(size=(2, 2))
+                R[start : start + 2, start : start + 2] = B @ B.T + 0.01 * np.eye(2)
+        kf.update(z, R if per_step_noise else None)
         keep = np.isfinite(z)
-        x_ref, P_ref = _information_update(
-            x_prior, P_prior, measurement_matrix()[keep], kf.R[np.ix_(keep, keep)], z[keep]
-        )
+        x_ref, P_ref = _information_update(x_prior, P_prior, measurement_matrix()[keep], R[np.ix_(keep, keep)], z[keep])
         np.testing.assert_allclose(kf.x, x_ref, atol=1e-9)
         np.testing.assert_allclose(kf.P, P_ref, atol=1e-9)
 

@@ -184,3 +184,16 @@ def test_kickoff_starts_behind_the_ball_facing_the_command() -> None:
     assert plain.ball_pos_b[:, 1].abs().max() > 0.2
     with pytest.raises(ValueError, match="kickoff fraction must be in"):
         KickoffCfg(fraction=1.5)
+
+
+def test_cached_dr_parameters_follow_every_resample() -> None:
+    env = make_env(8)
+    dr = env.world.randomizer
+    for step in range(6):
+        env.step(torch.randn(8, 12, generator=torch.Generator().manual_seed(step)))
+        if step == 2:
+            env.world.reset(np.array([1, 5]))  # new parameters for two envs
+        if step == 4:
+            dr.sample(np.array([3]), ("ball_drag",))  # an interval resample of one field
+        full = torch.from_numpy(dr.params.privileged(dr.cfg, dr.drag_range)).float()
+        torch.testing.assert_close(env._dr_params(), full)

@@ -77,12 +77,20 @@ class FisheyeCamera:
     def box_at_border(self, box: np.ndarray, margin_px: float = 2.0) -> bool:
         """Does a box (x_min, y_min, x_max, y_max) reach the image's border or the edge of the
         lens's field of view (within ``margin_px``)? Such a ball is cut: its box gives neither
-        its size nor its centre (both measurement models would be wrong). The lens edge test
-        uses the box's farthest corner, so a whole ball within about 0.4 of its radius of the
-        edge counts as cut too (conservative)."""
+        its size nor its centre (both measurement models would be wrong). For the lens edge
+        the ball is taken as the ellipse inscribed in its box: its farthest point from the
+        principal point, along the ray through the box centre, is tested against the circle
+        r = f theta_max."""
         x0, y0, x1, y1 = (float(v) for v in box)
         if x0 < margin_px or y0 < margin_px or x1 > self.width_px - margin_px or y1 > self.height_px - margin_px:
             return True
         cx, cy = self.principal_point
-        far_x, far_y = max(abs(x0 - cx), abs(x1 - cx)), max(abs(y0 - cy), abs(y1 - cy))
-        return bool(math.hypot(far_x, far_y) > self.focal_px * self.max_theta_rad - margin_px)
+        mx, my = (x0 + x1) / 2 - cx, (y0 + y1) / 2 - cy
+        half_w, half_h = max((x1 - x0) / 2, 1e-9), max((y1 - y0) / 2, 1e-9)
+        radius = math.hypot(mx, my)
+        if radius < 1e-9:
+            reach = max(half_w, half_h)
+        else:
+            ux, uy = mx / radius, my / radius
+            reach = 1.0 / math.sqrt((ux / half_w) ** 2 + (uy / half_h) ** 2)
+        return bool(radius + reach > self.focal_px * self.max_theta_rad - margin_px)

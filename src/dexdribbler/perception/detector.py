@@ -103,6 +103,38 @@ def loss(output: torch.Tensor, target: dict[str, torch.Tensor]) -> dict[str, tor
     return {"total": heat_loss + reg_loss, "heatmap": heat_loss, "box": reg_loss}
 
 
+FLIP_TEST = True
+"""Default inference mode: test-time flip (measured in docs/perception.md: +0.03 AP@0.5 on the
+unseen test set for twice the compute)."""
+
+
+class FlipTest(nn.Module):
+    """:func:`infer` with ``flip=True`` as one module (for the ONNX export)."""
+
+    def __init__(self, net: BallNet) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return infer(self.net, images, flip=True)
+
+
+def infer(net: BallNet, images: torch.Tensor, flip: bool = False) -> torch.Tensor:
+    """Head outputs (B, 5, H / 8, W / 8); ``flip``: averaged with those of the mirrored images
+    (test-time flip, as CenterNet's): heatmap probabilities and log sizes averaged, the x
+    offset of the mirrored image's cell ix' = W/8 - 1 - ix is 1 - ox. Twice the compute."""
+    out = net(images)
+    if not flip:
+        return out
+    mirrored = net(images.flip(-1)).flip(-1)
+    prob = (torch.sigmoid(out[:, 0]) + torch.sigmoid(mirrored[:, 0])) / 2
+    offset_x = (torch.sigmoid(out[:, 1]) + 1.0 - torch.sigmoid(mirrored[:, 1])) / 2
+    offset_y = (torch.sigmoid(out[:, 2]) + torch.sigmoid(mirrored[:, 2])) / 2
+    logit = lambda p: torch.logit(p, eps=1e-6)  # noqa: E731
+    size = (out[:, 3:5] + mirrored[:, 3:5]) / 2
+    return torch.cat([logit(prob)[:, None], logit(offset_x)[:, None], logit(offset_y)[:, None], size], dim=1)
+
+
 def decode(output: torch.Tensor, k: int = 5) -> list[list[tuple[np.ndarray, float]]]:
     """Per image, up to ``k`` (box (x0, y0, x1, y1) px, score) pairs, best first."""
     prob = torch.sigmoid(output[:, 0])
@@ -169,16 +201,18 @@ class BallDetector:
     """A trained :class:`BallNet` for inference: RGB frames in, scored boxes out."""
 
     def __init__(
-        self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3, validation: dict | None = None
-    ) -> None:
+        self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3, validation: dict | None = None,
+        flip_test: bool = FLIP_TEST,
+    ) -> None:  # fmt: skip
         self.net = net.eval()
+        self.flip_test = flip_test
         self.validation = validation or {}
         """The checkpoint's validation metrics (AP, box-corner error in px of its images)."""
         self.width, self.height = image_size
         self.min_score = min_score
 
     @staticmethod
-    def load(path: str, min_score: float = 0.3) -> BallDetector:
+    def load(path: str, min_score: float = 0.3, flip_test: bool = FLIP_TEST) -> BallDetector:
         try:
             state = torch.load(path, map_location="cpu", weights_only=False)
         except Exception as exc:  # unreadable or not a torch file: one clear error
@@ -187,7 +221,7 @@ class BallDetector:
             raise ValueError(f"{path!r} is not a dexdribbler detector checkpoint (format {FORMAT!r})")
         net = BallNet(width=state["width"])
         net.load_state_dict(state["state_dict"])
-        return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"))
+        return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"), flip_test)
 
     @torch.inference_mode()
     def detect(self, images: np.ndarray) -> list[tuple[np.ndarray, float] | None]:
@@ -195,5 +229,5 @@ class BallDetector:
         ``min_score``."""
         if images.shape[1:3] != (self.height, self.width):
             raise ValueError(f"frames must be {self.height} x {self.width} px, got {images.shape[1:3]}")
-        best = [found[0] if found else None for found in decode(self.net(to_input(images)), k=1)]
+        best = [found[0] if found else None for found in decode(infer(self.net, to_input(images), self.flip_test), k=1)]
         return [b if b is not None and b[1] >= self.min_score else None for b in best]

@@ -21,6 +21,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -33,7 +34,7 @@ from tensordict import TensorDict
 
 from dexdribbler.perception.camera import FisheyeCamera
 from dexdribbler.perception.dataset import CAMERAS
-from dexdribbler.perception.detector import BallDetector
+from dexdribbler.perception.detector import FLIP_TEST, BallDetector
 from dexdribbler.perception.kalman import KalmanCfg
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.perception.render import FisheyeRenderer, mask_box
@@ -50,6 +51,17 @@ MEASUREMENTS: tuple[str, ...] = (
 """The observer's four position measurements, in its measurement-vector order."""
 
 VELOCITY_NOISE_MPS = math.sqrt(0.1)
+
+
+def fuse(observer: BallObserver, inputs: dict) -> tuple[np.ndarray | None, np.ndarray]:
+    """One observer step on one step's recorded inputs (``PerceptionPipeline.perceive`` makes
+    them; ``--replay`` reads them back): the estimate and the four position measurements (4, 2)."""
+    detections = tuple(None if d is None else Detection(np.asarray(d[:4]), d[4]) for d in inputs["detections"])
+    height, up_b = inputs["height_m"], np.asarray(inputs["up_b"])
+    measured = observer.measurements(detections, height, up_b)  # type: ignore[arg-type]
+    estimate = observer.step(detections, np.asarray(inputs["ball_vel_b"]), height, up_b,  # type: ignore[arg-type]
+                             np.asarray(inputs["base_vel_b"]), np.asarray(inputs["gyro_b"]))  # fmt: skip
+    return estimate, measured[:8].reshape(4, 2)
 
 
 class PerceptionPipeline:
@@ -70,7 +82,7 @@ class PerceptionPipeline:
     def __init__(
         self, env: DribbleEnv, detector: BallDetector | None, scale: float = 0.5, face_px: int = 256,
         frame_drops: bool = True, seed: int = 0, kalman: KalmanCfg | None = None, count_truth: bool = True,
-        border_margin_px: float | None = 2.0,
+        border_margin_px: float | None = None,
     ) -> None:  # fmt: skip
         import mujoco
 
@@ -137,13 +149,17 @@ class PerceptionPipeline:
         gyro_b = world.base_ang_vel_b[env_id].cpu().numpy()
         height = float(world.base_pos_w[env_id, 2] - world.ground_height_at_base[env_id])
         up_b = -world.projected_gravity_b[env_id].cpu().numpy()  # what the IMU gives on the robot
+        inputs = {
+            "detections": [None if d is None else [*map(float, d.box), float(d.confidence)] for d in detections],
+            "ball_vel_b": estimated.tolist(), "base_vel_b": base_vel_b.tolist(), "gyro_b": gyro_b.tolist(),
+            "height_m": height, "up_b": up_b.tolist(),
+        }  # fmt: skip
         observer = self.observers[env_id]
         self.counts["cut_at_border"] += sum(
             d is not None and observer.cut(d, c) for d, c in zip(detections, self.mounts, strict=True)
         )
-        measured = observer.measurements((detections[0], detections[1]), height, up_b)
-        estimate = observer.step((detections[0], detections[1]), estimated, height, up_b, base_vel_b, gyro_b)
-        return {"estimate_b": estimate, "measurements": measured[:8].reshape(4, 2)}
+        estimate, measured = fuse(observer, inputs)
+        return {"estimate_b": estimate, "measurements": measured, "inputs": inputs}
 
     def observe_hook(self, env: DribbleEnv, obs: TensorDict) -> TensorDict:
         """Overwrite the newest history row's ball position with the perceived one (ATE in the loop)."""
@@ -175,11 +191,20 @@ class PerceptionEvalCfg:
             None: the paper's ungated filter).
         noise_model: ``paper`` (constant R) or ``geometric`` (each position's R from its box
             through its model; ``perception/kalman.py``).
+        process_noise: diagonal of the filter's Q per control step (p_x, p_y, v_x, v_y).
+            Default: white-noise relative acceleration of sigma_a = 10 m/s^2, i.e.
+            (sigma_a^2 dt^4 / 4, sigma_a^2 dt^2) at dt = 0.02 s, picked on a recorded run of
+            seed 1 (``docs/perception.md``). The paper's (0.01, 0.01, 0.2, 0.2) lets the
+            position jump 0.1 m per 20 ms step, so the filter cannot average measurements.
+        flip_test: the detector averages each frame with its mirror image (test-time flip;
+            twice the compute; ``docs/perception.md`` measures both).
         border_margin_px: drop boxes within this many px of the image border or of the lens's
             field of view (a cut ball); None keeps every box (the paper).
         box_noise_px: the geometric R's box-corner error (px of the 928 x 800 image); None:
             the detector's own, measured on its validation images during training (its
             checkpoint's ``val.corner_rmse_px``, scaled to the full image); the oracle: 1 px.
+        replay: a ``perception_eval.json`` of an earlier run: re-run only the observer, with
+            these filter settings, on its recorded boxes (no rendering; no loop).
         loop_envs: envs of the in-the-loop ATE comparison (0 skips it).
         loop_seconds: length of each in-the-loop ATE run (s).
         face_px: cube-map face resolution.
@@ -196,7 +221,10 @@ class PerceptionEvalCfg:
     gate_chi2: float | None = 13.8
     noise_model: str = "geometric"
     box_noise_px: float | None = None
-    border_margin_px: float | None = 2.0
+    border_margin_px: float | None = None
+    process_noise: tuple[float, float, float, float] = (4e-6, 4e-6, 0.04, 0.04)
+    flip_test: bool = FLIP_TEST
+    replay: str | None = None
     loop_envs: int = 2
     loop_seconds: float = 10.0
     face_px: int = 256
@@ -210,19 +238,23 @@ class PerceptionEvalCfg:
         if self.loop_envs < 0:
             raise ValueError(f"--loop-envs must be >= 0, got {self.loop_envs}")
         self.kalman()  # checks the filter settings before anything runs
-        if self.detector != "oracle" and not Path(self.detector).is_file():
+        if self.replay is not None:
+            if not Path(self.replay).is_file():
+                raise ValueError(f"--replay {self.replay!r} is not a file")
+        elif self.detector != "oracle" and not Path(self.detector).is_file():
             raise ValueError(f"--detector {self.detector!r} is neither 'oracle' nor an existing detector file")
 
     def kalman(self, detector_box_noise_px: float = 1.0) -> KalmanCfg:
         noise = detector_box_noise_px if self.box_noise_px is None else self.box_noise_px
-        return KalmanCfg(gate_chi2=self.gate_chi2, noise_model=self.noise_model, box_noise_px=noise)
+        return KalmanCfg(process_noise=tuple(self.process_noise), gate_chi2=self.gate_chi2,
+                         noise_model=self.noise_model, box_noise_px=noise)  # fmt: skip
 
 
 def _load_detector(cfg: PerceptionEvalCfg) -> tuple[BallDetector | None, float, KalmanCfg]:
     """The detector (None: the oracle), its image scale and the filter settings for it."""
     if cfg.detector == "oracle":
         return None, 0.5, cfg.kalman()
-    detector = BallDetector.load(cfg.detector)
+    detector = BallDetector.load(cfg.detector, flip_test=cfg.flip_test)
     scale = detector.width / FisheyeCamera().width_px
     noise = detector.validation.get("corner_rmse_px")
     if cfg.box_noise_px is None and cfg.noise_model == "geometric" and noise is None:
@@ -256,7 +288,7 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
         border_margin_px=cfg.border_margin_px,
     )
     steps = round(cfg.seconds / env.dt_s)
-    truth, estimates, measured = [], [], []
+    truth, estimates, measured, inputs = [], [], [], []
     obs, start = env.get_observations(), time.perf_counter()
     for t in range(steps):
         with torch.inference_mode():
@@ -268,13 +300,21 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
         out = pipe.perceive(0)
         estimates.append(np.full(2, np.nan) if out["estimate_b"] is None else out["estimate_b"][:2])
         measured.append(out["measurements"])
+        inputs.append(out["inputs"])
         if (t + 1) % max(1, steps // 10) == 0:
             rate = (t + 1) / (time.perf_counter() - start)
             print(f"  recorded run step {t + 1}/{steps} ({rate:.1f} steps/s, ETA {(steps - t - 1) / rate:.0f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
     pipe.close()
     env.close()
-    truth_a, est_a, meas_a = np.array(truth), np.array(estimates), np.array(measured)  # (T,2), (T,2), (T,4,2)
+    result = _score(np.array(truth), np.array(estimates), np.array(measured), env.dt_s)
+    result["series"]["inputs"] = inputs
+    return {"box_noise_px": kalman.box_noise_px, **result, "counts": pipe.counts,
+            "dt_s": env.dt_s, "ball_radius_m": env.world.cfg.ball.radius_m}  # fmt: skip
+
+
+def _score(truth_a: np.ndarray, est_a: np.ndarray, meas_a: np.ndarray, dt_s: float) -> dict[str, object]:
+    """RMSE of each measurement model and of the filter on the same steps; (T,2), (T,2), (T,4,2)."""
     valid = ~np.isnan(est_a).any(axis=1)
     rows = {}
     for k, name in enumerate(MEASUREMENTS):
@@ -284,21 +324,46 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
             "rmse_m": _rmse(meas_a[steps_k, k] - truth_a[steps_k]),
             "filter_rmse_same_steps_m": _rmse(est_a[steps_k] - truth_a[steps_k]),
         }
-    filter_rmse = _rmse(est_a[valid] - truth_a[valid])
     beats = all(r["filter_rmse_same_steps_m"] < r["rmse_m"] for r in rows.values() if r["steps"])
     return {
-        "box_noise_px": kalman.box_noise_px,
         "models": rows,
-        "filter": {"steps": int(valid.sum()), "rmse_m": filter_rmse},
+        "filter": {"steps": int(valid.sum()), "rmse_m": _rmse(est_a[valid] - truth_a[valid])},
         "filter_beats_every_model": bool(beats),
-        "counts": pipe.counts,
         "series": {
-            "time_s": (np.arange(1, steps + 1) * env.dt_s).tolist(),
+            "time_s": (np.arange(1, len(truth_a) + 1) * dt_s).tolist(),
             "truth_b": truth_a.tolist(),
             "filter_b": est_a.tolist(),
             "measurements_b": meas_a.tolist(),
         },
     }
+
+
+def replay(cfg: PerceptionEvalCfg) -> dict[str, object]:
+    """The observer with this config's filter settings on the boxes, velocities and IMU of a
+    recorded run (``--replay perception_eval.json``): no rendering, no detector."""
+    from dexdribbler.sim.robots import get_robot
+
+    path = Path(cfg.replay)  # type: ignore[arg-type]
+    recorded = json.loads(path.read_text())["recorded"]
+    if "inputs" not in recorded["series"]:
+        raise ValueError(f"{str(path)!r} holds no observer inputs (recorded before they were saved); record it again")
+    robot = get_robot("go1")
+    pair = (MountedCamera.from_robot(robot, CAMERAS[0], FisheyeCamera()),
+            MountedCamera.from_robot(robot, CAMERAS[1], FisheyeCamera()))  # fmt: skip
+    kalman = cfg.kalman(recorded["box_noise_px"])
+    observer = BallObserver(pair, recorded["dt_s"], recorded["ball_radius_m"], kalman,
+                            border_margin_px=cfg.border_margin_px)  # fmt: skip
+    estimates, measured = [], []
+    for inputs in recorded["series"]["inputs"]:
+        estimate, m = fuse(observer, inputs)
+        estimates.append(np.full(2, np.nan) if estimate is None else estimate[:2])
+        measured.append(m)
+    truth = np.array(recorded["series"]["truth_b"])
+    result = _score(truth, np.array(estimates), np.array(measured), recorded["dt_s"])
+    result["series"]["inputs"] = recorded["series"]["inputs"]
+    counts = {**recorded["counts"], "cut_at_border": "not recounted in a replay"}
+    return {"box_noise_px": kalman.box_noise_px, **result, "counts": counts, "replayed": str(path),
+            "dt_s": recorded["dt_s"], "ball_radius_m": recorded["ball_radius_m"]}  # fmt: skip
 
 
 def in_the_loop(cfg: PerceptionEvalCfg) -> dict[str, object]:
@@ -360,11 +425,13 @@ def _plot(result: dict[str, object], path: Path) -> None:
 
 def _markdown(cfg: PerceptionEvalCfg, recorded: dict, loop: dict | None) -> str:
     noise = f" (box noise {recorded['box_noise_px']:.1f} px)" if cfg.noise_model == "geometric" else ""
-    lines = [f"# Perception evaluation (detector: `{cfg.detector}`, policy: `{cfg.policy}`)", "",
+    source = f"replay of `{cfg.replay}`" if cfg.replay else f"detector: `{cfg.detector}`, policy: `{cfg.policy}`"
+    lines = [f"# Perception evaluation ({source})", "",
              f"Recorded run: {cfg.seconds:g} s, ball {cfg.ball_distance_m:g} m ahead rolling at "
              f"{cfg.ball_speed_mps:g} m/s, frame drops {'on' if cfg.frame_drops else 'off'}; filter: R "
              f"{cfg.noise_model}{noise}"
-             + f", gate {cfg.gate_chi2}, border margin {cfg.border_margin_px} px.", "",
+             + f", Q {tuple(cfg.process_noise)}, gate {cfg.gate_chi2}, border margin {cfg.border_margin_px} px, "
+             f"flip test {cfg.flip_test}.", "",
              "| measurement | steps | RMSE (m) | filter RMSE on the same steps (m) |",
              "| --- | --- | --- | --- |"]  # fmt: skip
     for name, r in recorded["models"].items():
@@ -383,8 +450,8 @@ def _markdown(cfg: PerceptionEvalCfg, recorded: dict, loop: dict | None) -> str:
 
 def main(cfg: PerceptionEvalCfg) -> dict[str, object]:
     out = Path(cfg.out)
-    recorded = recorded_run(cfg)
-    loop = in_the_loop(cfg) if cfg.loop_envs else None
+    recorded = replay(cfg) if cfg.replay else recorded_run(cfg)
+    loop = in_the_loop(cfg) if cfg.loop_envs and not cfg.replay else None
     result = {"recorded": recorded, "in_the_loop": loop, "settings": asdict(cfg)}
     write_json_atomic(out / "perception_eval.json", result)
     _plot(recorded, out / "estimate_vs_truth.png")

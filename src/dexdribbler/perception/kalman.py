@@ -63,6 +63,11 @@ class KalmanCfg:
                 f"measurement_noise needs 10 values and process_noise 4, got {len(self.measurement_noise)} "
                 f"and {len(self.process_noise)}"
             )
+        if min(self.process_noise) <= 0 or min(self.measurement_noise) <= 0:
+            raise ValueError(
+                f"process_noise and measurement_noise must be > 0, got {self.process_noise} and "
+                f"{self.measurement_noise}"
+            )
         if self.box_noise_px <= 0 or self.position_noise_floor_m < 0:
             raise ValueError(
                 f"box_noise_px must be > 0 and position_noise_floor_m >= 0, got {self.box_noise_px} "

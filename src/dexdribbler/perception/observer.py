@@ -3,9 +3,10 @@ velocity -> the ball position the policy expects (body frame, z = 0), through th
 Kalman filter.
 
 Each camera's box gives two position measurements (viewing-angle and projection-
-intersection models); a camera without a detection drops both, and so does a box that
-reaches the image border or the edge of the field of view (a cut ball, whose box is too
-small and off-centre: an addition to the paper, measured in ``docs/perception.md``). The filter starts from the
+intersection models); a camera without a detection drops both. Optionally
+(``border_margin_px``) a box that reaches the image border or the edge of the field of view
+(a cut ball, whose box is too small and off-centre) is dropped too; measured in
+``docs/perception.md``, it does not improve the filter with the geometric R, so it is off. The filter starts from the
 viewing-angle position of the more confident box.
 """
 
@@ -78,9 +79,9 @@ class BallObserver:
     kalman: KalmanCfg = field(default_factory=KalmanCfg)
     reinit_after: int = 5
     """With a gate: re-initialise after this many steps in a row whose positions were all rejected."""
-    border_margin_px: float | None = 2.0
+    border_margin_px: float | None = None
     """Drop a box within this many px of the image border or of the lens's field of view (a
-    cut ball: ``FisheyeCamera.box_at_border``); None keeps every box, as the paper does."""
+    cut ball: ``FisheyeCamera.box_at_border``); None (default) keeps every box, as the paper does."""
 
     def __post_init__(self) -> None:
         self.filter = BallKalmanFilter(self.dt_s, self.kalman)

@@ -22,12 +22,15 @@ import numpy as np
 import torch
 
 from dexdribbler.perception.detector import (
+    FLIP_TEST,
     FORMAT,
     BallDetector,
     BallNet,
+    FlipTest,
     average_precision,
     decode,
     encode,
+    infer,
     iou,
     loss,
     to_input,
@@ -121,15 +124,22 @@ def _augment(
     return np.clip(out_images, 0, 255).astype(np.uint8), out_boxes
 
 
+SIZE_BUCKETS_PX: tuple[tuple[float, float], ...] = ((0, 16), (16, 32), (32, 64), (64, float("inf")))
+"""Ball sizes sqrt(w h) (px of the detector's images) for the per-size recall."""
+
+
 @torch.inference_mode()
-def evaluate(net: BallNet, images: np.ndarray, boxes: list[np.ndarray | None], batch: int = 32) -> dict[str, float]:
+def evaluate(
+    net: BallNet, images: np.ndarray, boxes: list[np.ndarray | None], batch: int = 32, flip: bool = False
+) -> dict[str, float]:
     """AP@0.5 and AP@0.5:0.95 (COCO's mean over 10 thresholds) on held-out images, and the
     RMS error of the box corners (px of these images) of the best detection where it
-    matches the true box with IoU >= 0.5: the box noise the observer's geometric R needs."""
+    matches the true box with IoU >= 0.5 (the box noise the observer's geometric R needs),
+    and the share of balls whose best detection reaches IoU >= 0.5, by ball size."""
     net.eval()
     detections = []
     for start in range(0, len(images), batch):
-        detections += decode(net(to_input(images[start : start + batch])), k=5)
+        detections += decode(infer(net, to_input(images[start : start + batch]), flip), k=5)
     ap50 = average_precision(detections, boxes, 0.5)
     coco = float(np.mean([average_precision(detections, boxes, t) for t in np.arange(0.5, 0.96, 0.05)]))
     corner_errors = [
@@ -138,28 +148,39 @@ def evaluate(net: BallNet, images: np.ndarray, boxes: list[np.ndarray | None], b
         if truth is not None and dets and iou(dets[0][0], truth) >= 0.5
     ]
     corner_rmse = float(np.sqrt(np.mean(np.square(corner_errors)))) if corner_errors else float("nan")
-    return {"ap50": ap50, "ap50_95": coco, "corner_rmse_px": corner_rmse}
+    recall_by_size = {}
+    for low, high in SIZE_BUCKETS_PX:
+        hits = [
+            bool(dets) and iou(dets[0][0], truth) >= 0.5
+            for dets, truth in zip(detections, boxes, strict=True)
+            if truth is not None and low <= np.sqrt((truth[2] - truth[0]) * (truth[3] - truth[1])) < high
+        ]
+        if hits:
+            recall_by_size[f"{low:g}-{high:g}px"] = {"balls": len(hits), "recall50": float(np.mean(hits))}
+    return {"ap50": ap50, "ap50_95": coco, "corner_rmse_px": corner_rmse, "top1_recall50_by_size": recall_by_size}
 
 
-def cpu_time_per_frame_ms(net: BallNet, height: int, width: int, repeats: int = 20) -> float:
-    """Median wall time of one frame (batch 1) through the network on this CPU."""
+def cpu_time_per_frame_ms(net: BallNet, height: int, width: int, repeats: int = 20, flip: bool = False) -> float:
+    """Median wall time of one frame (batch 1) through the network (``flip``: and its mirror) on this CPU."""
     net.eval()
     frame = torch.rand(1, 3, height, width)
     times = []
     with torch.inference_mode():
         for i in range(repeats + 3):
             start = time.perf_counter()
-            net(frame)
+            infer(net, frame, flip)
             if i >= 3:
                 times.append(time.perf_counter() - start)
     return 1e3 * float(np.median(times))
 
 
-def export_onnx(net: BallNet, height: int, width: int, path: Path) -> None:
+def export_onnx(net: BallNet, height: int, width: int, path: Path, flip: bool = FLIP_TEST) -> None:
+    """One ONNX graph from images to head outputs (with ``flip``: the test-time flip inside)."""
     net.eval()
+    module = FlipTest(net).eval() if flip else net
     with atomic_path(path) as tmp:
         torch.onnx.export(
-            net, torch.zeros(1, 3, height, width), str(tmp), input_names=["image"], output_names=["head"],
+            module, torch.zeros(1, 3, height, width), str(tmp), input_names=["image"], output_names=["head"],
             dynamic_axes={"image": {0: "batch"}, "head": {0: "batch"}}, dynamo=False,
         )  # fmt: skip
 
@@ -206,7 +227,8 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
                 totals[key] += float(losses[key].detach()) / steps_per_epoch
         metrics = evaluate(net, val_images, val_boxes)
         elapsed = time.perf_counter() - start
-        rows.append({"epoch": epoch, **{f"loss_{k}": v for k, v in totals.items()}, **metrics, "wall_s": elapsed})
+        scalars = {k: v for k, v in metrics.items() if isinstance(v, float)}
+        rows.append({"epoch": epoch, **{f"loss_{k}": v for k, v in totals.items()}, **scalars, "wall_s": elapsed})
         if metrics["ap50"] > best:
             best = metrics["ap50"]
             state = {"format": FORMAT, "state_dict": net.state_dict(), "width": net_width,
@@ -225,22 +247,26 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         writer.writerows(rows)
         write_text_atomic(out / "training.csv", buffer.getvalue())
     detector = BallDetector.load(str(out / "detector.pt"))
-    final = evaluate(detector.net, val_images, val_boxes)
+    final = evaluate(detector.net, val_images, val_boxes)  # as the epoch was picked: no flip
+    final_flip = evaluate(detector.net, val_images, val_boxes, flip=True)
     per_camera = {}
     for camera in sorted(set(val_cameras)):
         keep = [i for i, c in enumerate(val_cameras) if c == camera]
         if any(val_boxes[i] is not None for i in keep):
             per_camera[camera] = evaluate(detector.net, val_images[keep], [val_boxes[i] for i in keep])
-    test = None
+    test = test_flip = None
     if cfg.test_data:
         test_images, test_boxes, _ = load_split(Path(cfg.test_data), None)
-        test = {**evaluate(detector.net, test_images, test_boxes), "images": len(test_images),
-                "images_with_ball": sum(b is not None for b in test_boxes)}  # fmt: skip
+        counts = {"images": len(test_images), "images_with_ball": sum(b is not None for b in test_boxes)}
+        test = {**evaluate(detector.net, test_images, test_boxes), **counts}
+        test_flip = {**evaluate(detector.net, test_images, test_boxes, flip=True), **counts}
     export_onnx(detector.net, height, width, out / "detector.onnx")
     summary = {
         "val": final,
+        "val_flip_test": final_flip,
         "val_per_camera": per_camera,
         "test": test,
+        "test_flip_test": test_flip,
         "best_epoch": int(torch.load(out / "detector.pt", weights_only=False)["epoch"]),
         "val_images": len(val_images),
         "val_images_with_ball": sum(b is not None for b in val_boxes),
@@ -248,6 +274,7 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         "image_size_px": [width, height],
         "parameters": sum(p.numel() for p in detector.net.parameters()),
         "cpu_ms_per_frame": cpu_time_per_frame_ms(detector.net, height, width),
+        "cpu_ms_per_frame_flip_test": cpu_time_per_frame_ms(detector.net, height, width, flip=True),
         "torch_threads": torch.get_num_threads(),
         "train_wall_s": time.perf_counter() - start,
         "settings": asdict(cfg),
@@ -258,12 +285,14 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
 
 def main_train(cfg: DetectorTrainCfg) -> dict[str, object]:
     summary = train_detector(cfg)
-    val, test = summary["val"], summary["test"]
-    if test:
-        print(f"test AP@0.5 {test['ap50']:.3f}, AP@0.5:0.95 {test['ap50_95']:.3f} on {test['images']} images of "  # type: ignore[index]
-              f"{cfg.test_data}")  # fmt: skip
-    print(f"val AP@0.5 {val['ap50']:.3f}, AP@0.5:0.95 {val['ap50_95']:.3f} on {summary['val_images']} held-out images; "  # type: ignore[index]
-          f"{summary['cpu_ms_per_frame']:.1f} ms per frame on the CPU; written to {cfg.out}/")  # fmt: skip
+    for name, images in (("val", "held-out"), ("test", "test")):
+        for suffix, mode in (("", "plain"), ("_flip_test", "flip test")):
+            result = summary[name + suffix]
+            if result:
+                print(f"{name} AP@0.5 {result['ap50']:.3f}, AP@0.5:0.95 {result['ap50_95']:.3f} ({mode}) on the "  # type: ignore[index]
+                      f"{images} images")  # fmt: skip
+    print(f"{summary['cpu_ms_per_frame']:.1f} ms per frame on the CPU ({summary['cpu_ms_per_frame_flip_test']:.1f} "
+          f"with the flip test); written to {cfg.out}/")  # fmt: skip
     return summary
 
 
@@ -276,12 +305,14 @@ class DetectCfg:
         images: image files (the size the detector was trained on).
         out: folder for the annotated copies and detections.json.
         min_score: boxes below this score are not drawn.
+        flip_test: average each image's outputs with its mirror image's (twice the compute).
     """
 
     model: str = "perception_detector/detector.pt"
     images: tuple[str, ...] = ()
     out: str = "detections"
     min_score: float = 0.3
+    flip_test: bool = FLIP_TEST
 
 
 def main_detect(cfg: DetectCfg) -> dict[str, object]:
@@ -292,7 +323,7 @@ def main_detect(cfg: DetectCfg) -> dict[str, object]:
     missing = [p for p in cfg.images if not Path(p).is_file()]
     if missing:
         raise ValueError(f"image files not found: {missing}")
-    detector = BallDetector.load(cfg.model, cfg.min_score)
+    detector = BallDetector.load(cfg.model, cfg.min_score, cfg.flip_test)
     out, results = Path(cfg.out), {}
     for count, path in enumerate(cfg.images, 1):
         image = cv2.imread(path)
@@ -317,26 +348,36 @@ class ScoreCfg:
 
     Attributes:
         model: a detector.pt from ``perception train``.
-        data: a ``perception dataset`` folder (every image of it, both splits).
+        data: one or more ``perception dataset`` folders (every image of them, both splits).
         split: only this split (train or val); default: all images.
+        flip_test: average each image's outputs with its mirror image's (twice the compute).
     """
 
     model: str = "perception_detector/detector.pt"
-    data: str = "perception_test"
+    data: tuple[str, ...] = ("perception_test",)
     split: str | None = None
+    flip_test: bool = FLIP_TEST
+
+    def __post_init__(self) -> None:
+        if isinstance(self.data, str):
+            self.data = (self.data,)
+        if not self.data:
+            raise ValueError("--data needs at least one dataset folder")
 
 
 def main_score(cfg: ScoreCfg) -> dict[str, object]:
     detector = BallDetector.load(cfg.model)
-    images, boxes, cameras = load_split(Path(cfg.data), cfg.split)
+    images, boxes, cameras = load_splits(cfg.data, cfg.split)
     if images.shape[1:3] != (detector.height, detector.width):
         raise ValueError(f"dataset images are {images.shape[2]} x {images.shape[1]} px, the detector takes "
                          f"{detector.width} x {detector.height}")  # fmt: skip
-    result: dict[str, object] = {"all": evaluate(detector.net, images, boxes), "images": len(images),
-                                 "images_with_ball": sum(b is not None for b in boxes)}  # fmt: skip
+    flip = cfg.flip_test
+    result: dict[str, object] = {"all": evaluate(detector.net, images, boxes, flip=flip), "images": len(images),
+                                 "images_with_ball": sum(b is not None for b in boxes), "flip_test": flip}  # fmt: skip
     for camera in sorted(set(cameras)):
         keep = [i for i, c in enumerate(cameras) if c == camera]
         if any(boxes[i] is not None for i in keep):
-            result[camera] = evaluate(detector.net, images[keep], [boxes[i] for i in keep])
+            result[camera] = evaluate(detector.net, images[keep], [boxes[i] for i in keep], flip=flip)
+    result["cpu_ms_per_frame"] = cpu_time_per_frame_ms(detector.net, *images.shape[1:3], flip=flip)
     print(json.dumps(result, indent=1))
     return result

@@ -153,11 +153,12 @@ class DRParams:
         """(name, width) of each privileged block."""
         return [(name, getattr(self, name).shape[1]) for name in self.PRIVILEGED]
 
-    def privileged(self, cfg: DomainRandCfg, drag_range: Range) -> np.ndarray:
-        """(N, 51 for Go1): DR parameters normalised to [0, 1]; the drag is physical."""
+    def privileged(self, cfg: DomainRandCfg, drag_range: Range, rows: np.ndarray | None = None) -> np.ndarray:
+        """(N, 51 for Go1), or (len(rows), 51): DR parameters normalised to [0, 1]; the drag is
+        physical."""
         blocks = []
         for name in self.PRIVILEGED:
-            value = getattr(self, name)
+            value = getattr(self, name) if rows is None else getattr(self, name)[rows]
             if name == "ball_drag":
                 blocks.append(value)
                 continue
@@ -216,6 +217,8 @@ class DomainRandomizer:
         self.params = DRParams(**{k: np.full((num_envs, w), NOMINAL[k]) for k, w in widths.items()})
         self.version = 0
         """Incremented whenever any parameter changes (lets readers cache derived arrays)."""
+        self.row_version = np.zeros(num_envs, dtype=np.int64)
+        """The version at which each env's parameters last changed (readers update only those rows)."""
 
     def _range(self, name: str) -> Range:
         return self.drag_range if name == "ball_drag" else getattr(self.cfg, name)
@@ -223,6 +226,7 @@ class DomainRandomizer:
     def sample(self, env_ids: np.ndarray, names: tuple[str, ...] | None = None) -> None:
         """Resample ``names`` (default: all) for ``env_ids``."""
         self.version += 1
+        self.row_version[env_ids] = self.version
         for f in fields(self.params):
             if names is not None and f.name not in names:
                 continue

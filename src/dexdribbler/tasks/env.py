@@ -298,12 +298,19 @@ class DribbleEnv(VecEnv):
         return raw * self.obs_scale
 
     def _dr_params(self) -> torch.Tensor:
-        """(N, 51) DR parameters, normalised (the drag physical); cached until they change."""
+        """(N, 51) DR parameters, normalised (the drag physical); cached, and only the rows whose
+        parameters changed since the last call are recomputed."""
         dr = self.world.randomizer
-        if self._dr_cache_version != dr.version:
+        if self._dr_cache_version < 0:
             array = dr.params.privileged(dr.cfg, dr.drag_range)
             self._dr_cache = torch.from_numpy(array).to(self.device, torch.float32)
-            self._dr_cache_version = dr.version
+        elif self._dr_cache_version != dr.version:
+            rows = np.flatnonzero(dr.row_version > self._dr_cache_version)
+            array = dr.params.privileged(dr.cfg, dr.drag_range, rows)
+            self._dr_cache[torch.from_numpy(rows).to(self.device)] = torch.from_numpy(array).to(
+                self.device, torch.float32
+            )
+        self._dr_cache_version = dr.version
         return self._dr_cache
 
     def _privileged(self, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
