@@ -131,7 +131,7 @@ SIZE_BUCKETS_PX: tuple[tuple[float, float], ...] = ((0, 16), (16, 32), (32, 64),
 @torch.inference_mode()
 def evaluate(
     net: BallNet, images: np.ndarray, boxes: list[np.ndarray | None], batch: int = 32, flip: bool = False
-) -> dict[str, float]:
+) -> dict[str, object]:
     """AP@0.5 and AP@0.5:0.95 (COCO's mean over 10 thresholds) on held-out images, and the
     RMS error of the box corners (px of these images) of the best detection where it
     matches the true box with IoU >= 0.5 (the box noise the observer's geometric R needs),
@@ -229,8 +229,8 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         elapsed = time.perf_counter() - start
         scalars = {k: v for k, v in metrics.items() if isinstance(v, float)}
         rows.append({"epoch": epoch, **{f"loss_{k}": v for k, v in totals.items()}, **scalars, "wall_s": elapsed})
-        if metrics["ap50"] > best:
-            best = metrics["ap50"]
+        if float(metrics["ap50"]) > best:  # type: ignore[arg-type]
+            best = float(metrics["ap50"])  # type: ignore[arg-type]
             state = {"format": FORMAT, "state_dict": net.state_dict(), "width": net_width,
                      "image_size": [width, height], "epoch": epoch, "val": metrics}  # fmt: skip
             with atomic_path(out / "detector.pt") as tmp:
