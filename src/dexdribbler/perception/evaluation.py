@@ -58,10 +58,9 @@ def fuse(observer: BallObserver, inputs: dict) -> tuple[np.ndarray | None, np.nd
     them; ``--replay`` reads them back): the estimate and the four position measurements (4, 2)."""
     detections = tuple(None if d is None else Detection(np.asarray(d[:4]), d[4]) for d in inputs["detections"])
     height, up_b = inputs["height_m"], np.asarray(inputs["up_b"])
-    measured = observer.measurements(detections, height, up_b)  # type: ignore[arg-type]
     estimate = observer.step(detections, np.asarray(inputs["ball_vel_b"]), height, up_b,  # type: ignore[arg-type]
                              np.asarray(inputs["base_vel_b"]), np.asarray(inputs["gyro_b"]))  # fmt: skip
-    return estimate, measured[:8].reshape(4, 2)
+    return estimate, observer.last_positions_b.copy()
 
 
 class PerceptionPipeline:

@@ -86,6 +86,9 @@ class BallObserver:
     def __post_init__(self) -> None:
         self.filter = BallKalmanFilter(self.dt_s, self.kalman)
         self._rejected_streak = 0
+        self.last_positions_b = np.full((4, 2), np.nan)
+        """The four position measurements of the latest :meth:`step` (NaN where missing), as
+        :meth:`measurements` gives them."""
 
     def measure(
         self,
@@ -148,6 +151,7 @@ class BallObserver:
         writes, which is right only for a robot at rest.
         """
         m, noise = self.measure(detections, base_height_m, up_b)
+        self.last_positions_b = m[:8].reshape(4, 2).copy()
         if noise is not None:  # a model with an unbounded error gives no usable position
             unusable = ~np.isfinite(np.diag(noise))
             m[unusable] = np.nan

@@ -262,9 +262,7 @@ class World:
         if yaw_rad is not None:
             yaw = np.asarray(yaw_rad, dtype=np.float64)
             qpos[:, b + 3 : b + 7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
-        w, z = qpos[:, b + 3], qpos[:, b + 6]
-        x, y = qpos[:, b + 4], qpos[:, b + 5]
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = yaw_from_quat(torch.from_numpy(qpos[:, b + 3 : b + 7])).numpy()
         heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
         ground = self.terrain.height_at(qpos[:, c], qpos[:, c + 1])
