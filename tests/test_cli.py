@@ -31,6 +31,8 @@ def test_bench_sim_json(capsys: pytest.CaptureFixture[str]) -> None:
 def test_bench_sim_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="--num-envs must be >= 1, got 0"):
         main(["bench", "sim", "--num-envs", "0"])
+    with pytest.raises(ValueError, match="--env-threads must be >= 1, got 0"):
+        main(["bench", "sim", "--env-threads", "0"])
     with pytest.raises(SystemExit):
         main(["bench", "sim", "--num-envs", "many"])
 

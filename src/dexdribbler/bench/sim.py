@@ -51,6 +51,7 @@ class BenchSimCfg:
         seed: seed of the world and the targets.
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
         task: measure the full dribbling-task step instead of the world step.
+        env_threads: torch threads of the env-side tensor work (1, as in training's rollouts).
         json: print one JSON object instead of a table.
     """
 
@@ -62,6 +63,7 @@ class BenchSimCfg:
     seed: int = 0
     blocks: int = 10
     task: bool = False
+    env_threads: int = 1
     json: bool = False
 
 
@@ -92,6 +94,8 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         raise ValueError(f"--seconds must be > 0, got {cfg.seconds}")
     if cfg.blocks < 1:
         raise ValueError(f"--blocks must be >= 1, got {cfg.blocks}")
+    if cfg.env_threads < 1:
+        raise ValueError(f"--env-threads must be >= 1, got {cfg.env_threads}")
     threads = default_threads() if cfg.threads is None else cfg.threads
     world_cfg = WorldCfg(terrain=TerrainCfg(name=cfg.terrain))
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -140,7 +144,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     full_time = {"s": 0.0, "steps": 0}
 
     # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
-    with torch_threads(1), torch.inference_mode():
+    with torch_threads(cfg.env_threads), torch.inference_mode():
         for i in range(3):  # warm-up: buffers, first contacts
             full_step(i)
             raw_step(i)
@@ -180,7 +184,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "measured": "task step" if cfg.task else "world step",
         "seconds": cfg.seconds,
         "unstable_resets": world.unstable_resets,
-        "env_torch_threads": 1,
+        "env_torch_threads": cfg.env_threads,
         "numpy": np.__version__,
         "settings": asdict(cfg),
     }
