@@ -63,6 +63,25 @@ def test_history_is_the_last_steps_oldest_first_and_earlier_observations_stay_va
         previous = env.history.reshape(2, -1)
 
 
+def test_episode_starts_leave_the_held_observation_intact() -> None:
+    """rsl-rl stores the observation it acted on after ``step`` returns: an env that ends its
+    episode in that step must not overwrite it with the next episode's first observation."""
+    env = make_env(8)
+    torch.manual_seed(0)
+    obs = env.get_observations()
+    resets = 0
+    for _ in range(150):
+        held = obs["policy"]
+        snapshot = held.clone()
+        obs, _, dones, _ = env.step(3.0 * torch.randn(8, 12))
+        resets += int(dones.sum())
+        torch.testing.assert_close(held, snapshot)
+        for i in dones.nonzero().squeeze(-1).tolist():  # a new episode's history is its first step, repeated
+            first = obs["policy"][i].reshape(env.cfg.observations.history_length, -1)
+            torch.testing.assert_close(first, first[-1:].expand_as(first))
+    assert resets > 0
+
+
 def test_action_lag_of_one_step() -> None:
     env = make_env(2, **quiet_cfg())
     sent: list[torch.Tensor] = []

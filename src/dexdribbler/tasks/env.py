@@ -91,8 +91,13 @@ class DribbleEnv(VecEnv):
         self.ball_history_b = z(n, lag + 1, 6)  # lag 0 .. lag: ball position and velocity, body frame
         self.ball_observed_b = z(n, 3)
         # the history is a sliding window over a buffer of twice its length: a push writes one
-        # step, and once in history_length steps the newest steps move to the front
-        self._history_buffer = z(n, 2 * cfg.observations.history_length, self.step_obs_dim)
+        # step, and once in history_length steps the newest steps move to the front; a step
+        # that starts episodes moves the window to the other buffer (see _fill_fresh_history)
+        self._history_buffers = (
+            z(n, 2 * cfg.observations.history_length, self.step_obs_dim),
+            z(n, 2 * cfg.observations.history_length, self.step_obs_dim),
+        )
+        self._history_buffer = self._history_buffers[0]
         self._history_start = 0
         self.frame_rate = z(n)
         self._term_names: list[str] | None = None
@@ -340,9 +345,7 @@ class DribbleEnv(VecEnv):
         noisy = (clean + noise).clamp(-clip, clip)
         if add_to_history:
             self._push_history(noisy)
-        fresh = self.episode_length_buf == 0
-        if fresh.any():
-            self.history[fresh] = noisy[fresh, None].expand(-1, self.history.shape[1], -1)
+        self._fill_fresh_history(noisy, self.episode_length_buf == 0)
         params = self._dr_params()
         critic = torch.cat([clean, self._privileged(s, params)], dim=-1).clamp(-clip, clip)
         return TensorDict(
@@ -425,6 +428,24 @@ class DribbleEnv(VecEnv):
             start = 0
         self._history_start = start
         self._history_buffer[:, start + length - 1] = step_obs
+
+    def _fill_fresh_history(self, step_obs: torch.Tensor, fresh: torch.Tensor) -> None:
+        """Fill the history of envs that start an episode with their first step observation.
+
+        The new window overlaps the previous one in H - 1 slots, and rsl-rl still holds the
+        previous window as the observation of the last transition (it copies it into its
+        storage after ``step`` returns). Writing the fill in place would replace the last
+        observation of every ended episode by the next episode's first one, so the window first
+        moves to the other buffer (one copy of the window, only on steps that start episodes).
+        """
+        if not bool(fresh.any()):
+            return
+        window = self.history
+        first, second = self._history_buffers
+        other = second if self._history_buffer is first else first
+        other[:, : window.shape[1]] = window
+        self._history_buffer, self._history_start = other, 0
+        self.history[fresh] = step_obs[fresh, None].expand(-1, window.shape[1], -1)
 
     def reset_history(self) -> None:
         """Re-read the state into the ball buffers and fill the history with the current
