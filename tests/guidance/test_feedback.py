@@ -11,6 +11,7 @@ from dexdribbler.guidance.feedback import (
     reference_velocity,
     reference_velocity_paper,
     reference_velocity_released,
+    saturate,
 )
 
 
@@ -54,6 +55,17 @@ def test_integral_accumulates_and_resets() -> None:
     torch.testing.assert_close(integral, t([0.3, 0.0], [0.0, 0.0]))
 
 
-def test_unknown_mode_is_an_error() -> None:
+def test_unknown_mode_and_bad_limit_are_errors() -> None:
     with pytest.raises(ValueError, match="unknown guidance mode 'pid'"):
-        reference_velocity(GuidanceCfg(mode="pid"), *[t([0.0, 0.0])] * 6)  # type: ignore[arg-type]
+        GuidanceCfg(mode="pid")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"max_speed_mps must be > 0 or None, got -1\.0"):
+        GuidanceCfg(max_speed_mps=-1.0)
+
+
+def test_saturation_keeps_the_direction_and_limits_the_speed() -> None:
+    torch.testing.assert_close(saturate(t([3.0, 4.0], [0.3, 0.4], [0.0, 0.0]), 1.0), t([0.6, 0.8], [0.3, 0.4], [0, 0]))
+    # a ball 2 m ahead of where it started relative to the robot: K_I alone asks for 8 m/s
+    cfg, zero = GuidanceCfg(max_speed_mps=1.0), t([0.0, 0.0])
+    v_ref = reference_velocity(cfg, zero, zero, zero, zero, t([2.0, 0.0]), zero)
+    torch.testing.assert_close(v_ref, t([1.0, 0.0]))
+    assert reference_velocity(GuidanceCfg(), zero, zero, zero, zero, t([2.0, 0.0]), zero)[0, 0] == 8.0

@@ -90,3 +90,15 @@ def test_train_config_errors_name_the_value(tmp_path: Path) -> None:
         TrainCfg(device="tpu")
     with pytest.raises(SystemExit):
         cli(["train", "--method", "nope"])
+
+
+def test_domain_randomisation_curriculum_widens_with_the_iterations(tmp_path: Path) -> None:
+    from dexdribbler.learning.runner import dr_scale
+
+    assert dr_scale(7, 0) == 1.0 and dr_scale(0, 4) == 0.0 and dr_scale(2, 4) == 0.5 and dr_scale(9, 4) == 1.0
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=3, dr_curriculum_iterations=2), quiet=True)
+    rows = trainer.learn()
+    assert [r["dr_scale"] for r in rows] == [0.0, 0.5, 1.0]
+    assert trainer.env.world.randomizer.scale == 1.0
+    with pytest.raises(ValueError, match="--dr-curriculum-iterations must be >= 0, got -1"):
+        tiny_cfg(tmp_path, dr_curriculum_iterations=-1)

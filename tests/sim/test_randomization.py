@@ -133,3 +133,30 @@ def test_ball_teleports_kicks_and_robot_pushes_fire_on_their_intervals() -> None
     assert (jump > 1e-3).all() and (jump < 2 * 1.0 + 0.05).all()  # two teleports of at most 1 m
     kick = (push.base_lin_vel_w - base.base_lin_vel_w)[:, :2].norm(dim=1)
     assert (kick > 1e-3).all()
+
+
+def test_scale_narrows_sampling_towards_nominal_but_not_the_normalisation() -> None:
+    cfg = DomainRandCfg()
+    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=1)
+    dr = world.randomizer
+    ids = np.arange(64)
+    dr.scale = 0.0
+    dr.sample(ids)
+    np.testing.assert_array_equal(dr.params.payload_kg, 0.0)
+    np.testing.assert_array_equal(dr.params.foot_friction, 1.0)
+    np.testing.assert_array_equal(dr.params.camera_frame_rate, 0.7)  # nominal 1.0 clipped into [0.3, 0.7]
+    np.testing.assert_allclose(dr.params.ball_drag, 0.2)  # the middle of [-0.1, 0.5]
+    assert dr.event_magnitude(cfg.robot_push_velocity_mps) == (0.0, 0.0)
+    dr.scale = 0.5
+    dr.sample(ids)
+    assert dr.sampling_range("payload_kg") == (-0.5, 1.0)  # centre 0 + 0.5 (range - 0)
+    assert dr.sampling_range("foot_friction") == pytest.approx((0.55, 1.5))
+    p = dr.params
+    assert p.payload_kg.min() >= -0.5 and p.payload_kg.max() <= 1.0 and p.payload_kg.std() > 0
+    assert dr.event_magnitude(cfg.ball_teleport_m) == (0.0, 0.5)
+    priv = p.privileged(cfg, cfg.ball_drag)  # still normalised by the full ranges
+    layout = dict(p.layout())
+    payload = priv[:, sum(w for n, w in p.layout()[: list(layout).index("payload_kg")])]
+    np.testing.assert_allclose(payload, (p.payload_kg[:, 0] + 1.0) / 3.0)
+    with pytest.raises(ValueError, match=r"scale must be in \[0, 1\], got 1.5"):
+        dr.scale = 1.5

@@ -118,6 +118,7 @@ def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s
     env.close()
     distance = np.linalg.norm(out.ball_pos_w - out.base_pos_w, axis=-1)
     travelled = ((out.ball_pos_w[switch] - out.ball_pos_w[0]) * heading.numpy()).sum(axis=-1)
+    walked = ((out.base_pos_w[switch] - out.base_pos_w[0]) * heading.numpy()).sum(axis=-1)  # robot, forward
     dribbled = travelled >= 0.5 * speed_mps * dribble_s
     success = (distance.max(axis=0) <= 0.5) & ~out.fallen.any(axis=0) & dribbled
     speed = np.linalg.norm(out.ball_vel_w, axis=-1)[switch:]
@@ -134,5 +135,7 @@ def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s
         "mean_time_to_stop_s": float(np.nanmean(time_to_stop)) if np.isfinite(time_to_stop).any() else None,
         "max_distance_m": distance.max(axis=0).tolist(),
         "dribbled_m": travelled.tolist(),
+        "mean_dribbled_m": float(travelled.mean()),
+        "mean_robot_forward_m": float(walked.mean()),
         "fall_fraction": float(out.fallen.any(axis=0).mean()),
     }

@@ -36,6 +36,9 @@ class GuidanceCfg:
         k1_s: released form: lead time of the position target along v_ball - c (s).
         k2_per_s: released form: gain on p_target - p_base (1/s).
         k3: released form: gain on v_ball - v_base.
+        max_speed_mps: if set, v_ref is saturated to this speed (direction kept), as a
+            controller's output is limited to what its plant can reach; None: unlimited
+            (paper and released code). A training option, measured in ``docs/learning.md``.
     """
 
     mode: Literal["paper", "released"] = "paper"
@@ -45,6 +48,13 @@ class GuidanceCfg:
     k1_s: float = 1.0
     k2_per_s: float = 4.0
     k3: float = 0.5
+    max_speed_mps: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("paper", "released"):
+            raise ValueError(f"unknown guidance mode {self.mode!r}; choose 'paper' or 'released'")
+        if self.max_speed_mps is not None and self.max_speed_mps <= 0:
+            raise ValueError(f"guidance max_speed_mps must be > 0 or None, got {self.max_speed_mps}")
 
 
 def integrate_relative_velocity(
@@ -87,9 +97,17 @@ def reference_velocity(
     integral_w: torch.Tensor,
     command_w: torch.Tensor,
 ) -> torch.Tensor:
-    """The reference body velocity of ``cfg.mode``; all arguments (N, 2) world frame."""
+    """The reference body velocity of ``cfg.mode``, saturated at ``cfg.max_speed_mps`` when
+    set; all arguments (N, 2) world frame."""
     if cfg.mode == "paper":
-        return reference_velocity_paper(ball_vel_w, robot_vel_w, integral_w, command_w, cfg)
-    if cfg.mode == "released":
-        return reference_velocity_released(ball_pos_w, ball_vel_w, robot_pos_w, robot_vel_w, command_w, cfg)
-    raise ValueError(f"unknown guidance mode {cfg.mode!r}; choose 'paper' or 'released'")
+        v_ref_w = reference_velocity_paper(ball_vel_w, robot_vel_w, integral_w, command_w, cfg)
+    elif cfg.mode == "released":
+        v_ref_w = reference_velocity_released(ball_pos_w, ball_vel_w, robot_pos_w, robot_vel_w, command_w, cfg)
+    else:
+        raise ValueError(f"unknown guidance mode {cfg.mode!r}; choose 'paper' or 'released'")
+    return v_ref_w if cfg.max_speed_mps is None else saturate(v_ref_w, cfg.max_speed_mps)
+
+
+def saturate(vec_w: torch.Tensor, max_norm: float) -> torch.Tensor:
+    """v min(1, max_norm / |v|): the vector's direction, its length at most ``max_norm``, (N, 2)."""
+    return vec_w * (max_norm / vec_w.norm(dim=-1, keepdim=True).clamp_min(1e-9)).clamp_max(1.0)

@@ -18,6 +18,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
+from dexdribbler.guidance.feedback import GuidanceCfg
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
@@ -124,6 +125,11 @@ class TrainCfg:
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
         kickoff: share of training episodes that start behind the ball, facing the command
             (``tasks/commands.py``; 0: every start random).
+        guidance: the feedback controller of the dynamic supervision (used where the preset
+            shapes; logged for all).
+        dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
+            linearly from their nominal values to the full ranges over this many iterations
+            (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
         model: networks.
         ppo: PPO hyper-parameters (default: the measured CPU profile, ``cpu_ppo``).
     """
@@ -143,6 +149,8 @@ class TrainCfg:
     save_interval: int = 25
     keep_last: int = 3
     kickoff: KickoffCfg = field(default_factory=KickoffCfg)
+    guidance: GuidanceCfg = field(default_factory=GuidanceCfg)
+    dr_curriculum_iterations: int = 0
     model: ModelCfg = field(default_factory=ModelCfg)
     ppo: PPOCfg = field(default_factory=cpu_ppo)
 
@@ -152,6 +160,8 @@ class TrainCfg:
         for name in ("num_envs", "iterations", "save_interval", "keep_last"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.dr_curriculum_iterations < 0:
+            raise ValueError(f"--dr-curriculum-iterations must be >= 0, got {self.dr_curriculum_iterations}")
         if self.shaping not in ("preset", "paper", "released", "off"):
             raise ValueError(f"--shaping must be preset, paper, released or off, got {self.shaping!r}")
         if self.backend not in ("cpu", "warp"):
@@ -170,9 +180,10 @@ def env_cfg_for(
     base: DribbleEnvCfg | None = None,
     shaping: str = "preset",
     kickoff: KickoffCfg | None = None,
+    guidance: GuidanceCfg | None = None,
 ) -> DribbleEnvCfg:
-    """The dribbling task of one method preset (everything else identical); ``kickoff``
-    replaces the base's episode starts (training only)."""
+    """The dribbling task of one method preset (everything else identical); ``kickoff`` and
+    ``guidance`` replace the base's episode starts and feedback controller (training options)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
@@ -181,4 +192,7 @@ def env_cfg_for(
     targets = "reduced" if method == "dribblebot" else "full"
     observations = dataclasses.replace(base.observations, estimator_targets=targets)
     assert isinstance(observations, ObservationCfg)
-    return dataclasses.replace(base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff)
+    return dataclasses.replace(
+        base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff,
+        guidance=guidance or base.guidance,
+    )  # fmt: skip

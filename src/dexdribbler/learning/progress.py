@@ -16,8 +16,10 @@ from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_
 
 CURVE_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "mean_episode_reward", "mean_episode_length_s",
-    "ball_vel_tracking_reward", "ball_vel_error_mps", "guidance_vel_error_mps", "shaping_factor", "fall_rate",
-    "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "collect_s", "update_s",
+    "ball_vel_tracking_reward", "tracking_all_steps", "tracking_resting_ball", "ball_vel_error_mps",
+    "guidance_vel_error_mps", "shaping_factor", "fall_rate",
+    "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "dr_scale", "collect_s",
+    "update_s",
     "env_s", "inference_s",
 )  # fmt: skip
 
@@ -74,6 +76,8 @@ class IterationStats:
             "mean_episode_reward": mean(self.finished_returns),
             "mean_episode_length_s": mean(self.finished_lengths) * self.dt_s,
             "ball_vel_tracking_reward": logs.get("Episode_Reward/dribbling_ball_vel", nan),
+            "tracking_all_steps": logs.get("Metrics/ball_vel_tracking_per_s", nan),
+            "tracking_resting_ball": logs.get("Metrics/ball_vel_tracking_resting_per_s", nan),
             "ball_vel_error_mps": logs.get("Metrics/ball_vel_error_mps", nan),
             "guidance_vel_error_mps": logs.get("Metrics/guidance_vel_error_mps", nan),
             "shaping_factor": logs.get("Metrics/shaping_factor", nan),
@@ -122,7 +126,8 @@ def write_curves(run_dir: Path, rows: list[dict[str, float]], cfg: Any) -> None:
     lines = [f"# {cfg.name}", "", f"method `{cfg.method}`, {last['iteration']} iterations, "
              f"{last['env_steps']:,} env steps, {last['wall_s'] / 60:.1f} min", "", "| figure | first | last |",
              "| --- | --- | --- |"]  # fmt: skip
-    for key in ("mean_episode_reward", "ball_vel_tracking_reward", "ball_vel_error_mps", "guidance_vel_error_mps",
+    for key in ("mean_episode_reward", "ball_vel_tracking_reward", "tracking_all_steps", "tracking_resting_ball",
+                "ball_vel_error_mps", "guidance_vel_error_mps",
                 "fall_rate", "steps_per_s"):  # fmt: skip
         lines.append(f"| {key} | {rows[0].get(key, float('nan')):.4g} | {last.get(key, float('nan')):.4g} |")
     write_text_atomic(run_dir / "summary.md", "\n".join(lines) + "\n")
@@ -147,7 +152,7 @@ def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
 
     panels = (
         ("mean_episode_reward", "mean episode return (shaped where the preset shapes)"),
-        ("ball_vel_tracking_reward", "ball-velocity tracking reward / s"),
+        ("tracking_all_steps", "ball-velocity tracking reward / s (dashed: ball at rest)"),
         ("guidance_vel_error_mps", "guidance error |v - v_ref| (m/s)"),
         ("ball_vel_error_mps", "ball tracking error |c - v_ball| (m/s)"),
     )
@@ -158,6 +163,9 @@ def plot_curves(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
             y = [r.get(key, float("nan")) for r in rows]
             ax.plot(x, y, color=f"C{k}", alpha=0.25, lw=0.8)
             ax.plot(x, moving_average(y, 15), color=f"C{k}", label=f"{name} (15-iteration mean)")
+            if key == "tracking_all_steps":  # what the same commands earn with the ball at rest
+                rest = [r.get("tracking_resting_ball", float("nan")) for r in rows]
+                ax.plot(x, moving_average(rest, 15), color=f"C{k}", ls="--", lw=0.8)
         ax.set_title(title)
         ax.set_xlabel("env steps (M)")
         ax.grid(alpha=0.3)

@@ -53,6 +53,12 @@ def estimator_groups(layout: list[tuple[str, slice]]) -> dict[str, slice]:
     return out
 
 
+def dr_scale(iteration: int, curriculum_iterations: int) -> float:
+    """Width of the domain randomisation at ``iteration``: min(1, iteration / N); 1 without a
+    curriculum (N = 0)."""
+    return 1.0 if curriculum_iterations <= 0 else min(1.0, iteration / curriculum_iterations)
+
+
 def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | None) -> EstimatorPPO:
     """Actor with estimator, critic, storage and EstimatorPPO for ``env``."""
     obs = env.get_observations().to(cfg.device)
@@ -106,7 +112,7 @@ class Trainer:
         seed = cfg.seed + self.rank
         torch.manual_seed(seed)
         np.random.seed(seed)
-        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, kickoff=cfg.kickoff)
+        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, kickoff=cfg.kickoff, guidance=cfg.guidance)
         self.env = DribbleEnv(
             env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device
         )
@@ -210,6 +216,7 @@ class Trainer:
         )
         while self.iteration < cfg.iterations:
             t0 = time.perf_counter()
+            self.env.world.randomizer.scale = dr_scale(self.iteration, cfg.dr_curriculum_iterations)
             stats.begin()
             obs = self.collect(obs, stats)
             t1 = time.perf_counter()
@@ -220,6 +227,7 @@ class Trainer:
             row["steps_per_s"] = steps_per_it / (t2 - t0)
             row["learning_rate"] = self.alg.learning_rate
             row["action_std"] = float(self.alg.actor.output_std.detach().mean())
+            row["dr_scale"] = self.env.world.randomizer.scale
             row["wall_s"] = (self.rows[-1]["wall_s"] if self.rows else 0.0) + (t2 - t0)
             self.rows.append(row)
             if self.rank == 0:

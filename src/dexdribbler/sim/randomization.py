@@ -219,9 +219,42 @@ class DomainRandomizer:
         """Incremented whenever any parameter changes (lets readers cache derived arrays)."""
         self.row_version = np.zeros(num_envs, dtype=np.int64)
         """The version at which each env's parameters last changed (readers update only those rows)."""
+        self._scale = 1.0
+
+    @property
+    def scale(self) -> float:
+        """Width of the sampled ranges as a fraction of the configured ones (a training
+        curriculum, ``learning/config.py``): 1 samples the full ranges, 0 only the easiest value."""
+        return self._scale
+
+    @scale.setter
+    def scale(self, value: float) -> None:
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"domain randomisation scale must be in [0, 1], got {value}")
+        self._scale = float(value)
 
     def _range(self, name: str) -> Range:
         return self.drag_range if name == "ball_drag" else getattr(self.cfg, name)
+
+    def nominal(self, name: str) -> float:
+        """The value of ``name`` without randomisation (the drag: the middle of its range)."""
+        return float(np.mean(self.drag_range)) if name == "ball_drag" else NOMINAL[name]
+
+    def sampling_range(self, name: str) -> Range:
+        """The configured range of ``name`` narrowed by :attr:`scale` towards its nominal value
+        (clipped into the range): low' = c + s (low - c), high' = c + s (high - c).
+
+        Only sampling narrows; the privileged state is still normalised by the full range.
+        """
+        low, high = self._range(name)
+        if self._scale >= 1.0:
+            return low, high
+        centre = float(np.clip(self.nominal(name), low, high))
+        return centre + self._scale * (low - centre), centre + self._scale * (high - centre)
+
+    def event_magnitude(self, magnitude: Range) -> Range:
+        """A perturbation's magnitude range (pushes, teleports, ball kicks) times :attr:`scale`."""
+        return magnitude[0] * self._scale, magnitude[1] * self._scale
 
     def sample(self, env_ids: np.ndarray, names: tuple[str, ...] | None = None) -> None:
         """Resample ``names`` (default: all) for ``env_ids``."""
@@ -232,11 +265,10 @@ class DomainRandomizer:
                 continue
             array = getattr(self.params, f.name)
             if self.cfg.enabled:
-                low, high = self._range(f.name)
+                low, high = self.sampling_range(f.name)
                 array[env_ids] = self.rng.uniform(low, high, size=(len(env_ids), array.shape[1]))
             else:
-                nominal = NOMINAL[f.name] if f.name != "ball_drag" else float(np.mean(self.drag_range))
-                array[env_ids] = nominal
+                array[env_ids] = self.nominal(f.name)
 
     def _motor_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
         p = self.params

@@ -359,13 +359,13 @@ class World:
         qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
         b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
         rows = push[ids]
-        qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), cfg.robot_push_velocity_mps)
+        qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.robot_push_velocity_mps))
         rows = teleport[ids]
-        qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_teleport_m)
+        qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_teleport_m))
         ground = self.terrain.height_at(qpos[rows, c], qpos[rows, c + 1])
         qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self.cfg.ball.radius_m + ground + 0.005)
         rows = kick[ids]
-        qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), cfg.ball_perturb_velocity_mps)
+        qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_perturb_velocity_mps))
         self._modify_state(ids, qpos, qvel)
 
     def close(self) -> None:

@@ -101,6 +101,7 @@ class DribbleEnv(VecEnv):
         self._history_start = 0
         self.frame_rate = z(n)
         self._term_names: list[str] | None = None
+        self._tracking_term = 0  # column of dribbling_ball_vel among the stacked terms
         self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
         self.episode_sums = z(n, len(R.RewardScales().items()) + 2)
         self.extras: dict[str, object] = {}
@@ -168,12 +169,17 @@ class DribbleEnv(VecEnv):
         # episode sums of every term, the unshaped and the shaped reward: one (N, T + 2) add
         self.episode_sums.add_(torch.cat([guidance["terms_and_unshaped"], reward[:, None]], dim=-1))
         self._push_ball_history(s)
+        tracking = guidance["terms_and_unshaped"][:, self._tracking_term].mean() / self.dt_s
+        resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
         resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
         if resample.any():
             ids = resample.nonzero().squeeze(-1)
             self.command_w[ids] = sample_commands(len(ids), cfg.commands, self.generator).to(self.device)
         log = {
             "Metrics/ball_vel_error_mps": (self.command_w - s.ball_vel_w[:, :2]).norm(dim=-1).mean(),
+            # the task reward over every env step (per s), and what a ball at rest would earn
+            "Metrics/ball_vel_tracking_per_s": tracking,
+            "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
             "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
             "Metrics/shaping_factor": guidance["factor"].mean(),
             "Metrics/unstable_resets_total": torch.tensor(float(self.world.unstable_resets)),
@@ -225,6 +231,7 @@ class DribbleEnv(VecEnv):
         }
         if self._term_names is None:
             self._term_names = list(terms)
+            self._tracking_term = self._term_names.index("dribbling_ball_vel")
             positive_w, negative_w = R.scale_vectors(self._term_names, rc.scales, self.dt_s)
             self._term_weights = (positive_w.to(self.device), negative_w.to(self.device))
         stacked = torch.stack(list(terms.values()), dim=-1)
