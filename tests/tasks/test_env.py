@@ -46,23 +46,6 @@ def test_interface_and_layouts_match_the_tensors() -> None:
     assert reduced.get_observations()["estimator"].shape == (4, 13)
 
 
-def test_history_is_the_last_steps_oldest_first_and_earlier_observations_stay_valid() -> None:
-    env = make_env(2)
-    length = env.cfg.observations.history_length
-    pushed = []
-    previous = env.history.reshape(2, -1)
-    for k in range(3 * length + 3):  # crosses the buffer's wrap-around several times
-        step = torch.full((2, env.step_obs_dim), float(k))
-        snapshot = previous.clone()
-        env._push_history(step)
-        pushed.append(step)
-        torch.testing.assert_close(previous, snapshot)  # what rsl-rl still holds is intact
-        expected = torch.stack(pushed[-length:], dim=1) if len(pushed) >= length else None
-        if expected is not None:
-            torch.testing.assert_close(env.history, expected)
-        previous = env.history.reshape(2, -1)
-
-
 def test_episode_starts_leave_the_held_observation_intact() -> None:
     """rsl-rl stores the observation it acted on after ``step`` returns: an env that ends its
     episode in that step must not overwrite it with the next episode's first observation."""

@@ -27,6 +27,7 @@ from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.commands import kickoff_yaw, sample_commands
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.gait import advance_gait_index, clock_inputs, desired_contact_states, foot_indices
+from dexdribbler.tasks.history import ObservationHistory
 from dexdribbler.tasks.layout import critic_terms, estimator_terms
 from dexdribbler.tasks.observations import POLICY_TERMS, ball_pos_in_body, predicted_ball_positions, scale_vector
 from dexdribbler.tasks.state import Snapshot, read_snapshot, rotate_yaw, rotate_yaw_inverse
@@ -90,15 +91,7 @@ class DribbleEnv(VecEnv):
         lag = cfg.observations.vision_lag_steps
         self.ball_history_b = z(n, lag + 1, 6)  # lag 0 .. lag: ball position and velocity, body frame
         self.ball_observed_b = z(n, 3)
-        # the history is a sliding window over a buffer of twice its length: a push writes one
-        # step, and once in history_length steps the newest steps move to the front; a step
-        # that starts episodes moves the window to the other buffer (see _fill_fresh_history)
-        self._history_buffers = (
-            z(n, 2 * cfg.observations.history_length, self.step_obs_dim),
-            z(n, 2 * cfg.observations.history_length, self.step_obs_dim),
-        )
-        self._history_buffer = self._history_buffers[0]
-        self._history_start = 0
+        self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
         self._term_names: list[str] | None = None
         self._tracking_term = 0  # column of dribbling_ball_vel among the stacked terms
@@ -351,13 +344,13 @@ class DribbleEnv(VecEnv):
         noise = (2.0 * torch.rand(clean.shape, generator=self.generator).to(self.device) - 1.0) * self.obs_noise
         noisy = (clean + noise).clamp(-clip, clip)
         if add_to_history:
-            self._push_history(noisy)
-        self._fill_fresh_history(noisy, self.episode_length_buf == 0)
+            self.observation_history.push(noisy)
+        self.observation_history.fill(noisy, self.episode_length_buf == 0)
         params = self._dr_params()
         critic = torch.cat([clean, self._privileged(s, params)], dim=-1).clamp(-clip, clip)
         return TensorDict(
             {
-                "policy": self.history.reshape(self.num_envs, -1),
+                "policy": self.observation_history.flat(),
                 "critic": critic,
                 "estimator": self._estimator_targets(s, params),
             },
@@ -416,43 +409,8 @@ class DribbleEnv(VecEnv):
 
     @property
     def history(self) -> torch.Tensor:
-        """(N, history_length, step_obs_dim), oldest first: a view of the history buffer."""
-        length = self.cfg.observations.history_length
-        return self._history_buffer[:, self._history_start : self._history_start + length]
-
-    def _push_history(self, step_obs: torch.Tensor) -> None:
-        """Append one step (drop the oldest) without copying the whole history.
-
-        The window moves one slot along a buffer of 2H steps; when it reaches the end, its
-        newest H - 1 steps move to the front (one copy every H steps). The previous window,
-        which rsl-rl still holds as the last observation, is never overwritten by a push:
-        the move writes slots [0, H - 1), the previous window then lies in [H, 2H).
-        """
-        length = self.cfg.observations.history_length
-        start = self._history_start + 1
-        if start + length > self._history_buffer.shape[1]:
-            self._history_buffer[:, : length - 1] = self._history_buffer[:, start : start + length - 1]
-            start = 0
-        self._history_start = start
-        self._history_buffer[:, start + length - 1] = step_obs
-
-    def _fill_fresh_history(self, step_obs: torch.Tensor, fresh: torch.Tensor) -> None:
-        """Fill the history of envs that start an episode with their first step observation.
-
-        The new window overlaps the previous one in H - 1 slots, and rsl-rl still holds the
-        previous window as the observation of the last transition (it copies it into its
-        storage after ``step`` returns). Writing the fill in place would replace the last
-        observation of every ended episode by the next episode's first one, so the window first
-        moves to the other buffer (one copy of the window, only on steps that start episodes).
-        """
-        if not bool(fresh.any()):
-            return
-        window = self.history
-        first, second = self._history_buffers
-        other = second if self._history_buffer is first else first
-        other[:, : window.shape[1]] = window
-        self._history_buffer, self._history_start = other, 0
-        self.history[fresh] = step_obs[fresh, None].expand(-1, window.shape[1], -1)
+        """(N, history_length, step_obs_dim), oldest first: a view (``tasks/history.py``)."""
+        return self.observation_history.window
 
     def reset_history(self) -> None:
         """Re-read the state into the ball buffers and fill the history with the current
