@@ -229,7 +229,7 @@ class World:
         b = idx.base_qpos.start
         qpos[:, b : b + 2] = base_xy
         qpos[:, b + 2] = self.robot.init_base_height_m + ground + 0.01
-        qpos[:, b + 3 : b + 7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+        qpos[:, b + 3 : b + 7] = _level_quat(yaw)
         qpos[:, idx.joint_qpos] = self._default_qpos.numpy()
         offset = rng.uniform(-ball.init_offset_range_m, ball.init_offset_range_m, size=(n, 2))
         inside = (np.abs(offset[:, 0]) < 0.3 + ball.radius_m) & (np.abs(offset[:, 1]) < 0.15 + ball.radius_m)
@@ -240,14 +240,16 @@ class World:
         )
         c = idx.ball_qpos.start
         qpos[:, c : c + 2] = ball_xy
-        qpos[:, c + 2] = ball.radius_m + self.terrain.height_at(ball_xy[:, 0], ball_xy[:, 1]) + 0.005
+        qpos[:, c + 2] = self._ball_rest_height(ball_xy)
         qpos[:, c + 3 : c + 7] = [1.0, 0.0, 0.0, 0.0]
         v = idx.ball_qvel.start
-        qvel[:, v : v + 2] = rng.uniform(-ball.init_speed_range_mps, ball.init_speed_range_mps, size=(n, 2))
-        # rolling without slipping from the start: omega = z x v / r
-        qvel[:, v + 3] = -qvel[:, v + 1] / ball.radius_m
-        qvel[:, v + 4] = qvel[:, v] / ball.radius_m
+        _set_rolling(qvel, v, rng.uniform(-ball.init_speed_range_mps, ball.init_speed_range_mps, size=(n, 2)),
+                     ball.radius_m)  # fmt: skip
         return torch.from_numpy(qpos), torch.from_numpy(qvel)
+
+    def _ball_rest_height(self, ball_xy: np.ndarray) -> np.ndarray:
+        """Height (n,) of a ball centre resting just above the terrain at ``ball_xy`` (n, 2)."""
+        return self.cfg.ball.radius_m + self.terrain.height_at(ball_xy[:, 0], ball_xy[:, 1]) + 0.005
 
     def place_ball_ahead(
         self, env_ids: np.ndarray, distance_m: np.ndarray | float, speed_mps: float = 0.0,
@@ -261,15 +263,13 @@ class World:
         b, c, v = self.index.base_qpos.start, self.index.ball_qpos.start, self.index.ball_qvel.start
         if yaw_rad is not None:
             yaw = np.asarray(yaw_rad, dtype=np.float64)
-            qpos[:, b + 3 : b + 7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+            qpos[:, b + 3 : b + 7] = _level_quat(yaw)
         yaw = yaw_from_quat(torch.from_numpy(qpos[:, b + 3 : b + 7])).numpy()
         heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
-        ground = self.terrain.height_at(qpos[:, c], qpos[:, c + 1])
-        qpos[:, c + 2] = self.cfg.ball.radius_m + ground + 0.005
+        qpos[:, c + 2] = self._ball_rest_height(qpos[:, c : c + 2])
         qvel[:, v : v + 6] = 0.0
-        qvel[:, v : v + 2] = speed_mps * heading
-        qvel[:, v + 3], qvel[:, v + 4] = -qvel[:, v + 1] / self.cfg.ball.radius_m, qvel[:, v] / self.cfg.ball.radius_m
+        _set_rolling(qvel, v, speed_mps * heading, self.cfg.ball.radius_m)
         self._modify_state(ids, qpos, qvel)
         return heading
 
@@ -362,8 +362,7 @@ class World:
         qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.robot_push_velocity_mps))
         rows = teleport[ids]
         qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_teleport_m))
-        ground = self.terrain.height_at(qpos[rows, c], qpos[rows, c + 1])
-        qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self.cfg.ball.radius_m + ground + 0.005)
+        qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self._ball_rest_height(qpos[rows, c : c + 2]))
         rows = kick[ids]
         qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_perturb_velocity_mps))
         self._modify_state(ids, qpos, qvel)
@@ -382,6 +381,19 @@ def _host_rows(tensor: torch.Tensor, ids: np.ndarray) -> np.ndarray:
     if tensor.device.type == "cpu":
         return tensor.numpy()[ids].astype(np.float64)
     return _host(tensor[torch.as_tensor(ids, device=tensor.device)])
+
+
+def _level_quat(yaw: np.ndarray) -> np.ndarray:
+    """(n, 4) w x y z quaternions of a level body with heading ``yaw`` (n,)."""
+    return np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+
+
+def _set_rolling(qvel: np.ndarray, v: int, vel_xy: np.ndarray, radius_m: float) -> None:
+    """Ball velocity ``vel_xy`` (n, 2) at free-joint dof offset ``v``, rolling without slipping:
+    omega = z x v / r."""
+    qvel[:, v : v + 2] = vel_xy
+    qvel[:, v + 3] = -qvel[:, v + 1] / radius_m
+    qvel[:, v + 4] = qvel[:, v] / radius_m
 
 
 def _random_planar(rng: np.random.Generator, n: int, magnitude: tuple[float, float]) -> np.ndarray:
