@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -102,3 +103,16 @@ def test_domain_randomisation_curriculum_widens_with_the_iterations(tmp_path: Pa
     assert trainer.env.world.randomizer.scale == 1.0
     with pytest.raises(ValueError, match="--dr-curriculum-iterations must be >= 0, got -1"):
         tiny_cfg(tmp_path, dr_curriculum_iterations=-1)
+
+
+def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
+    from dexdribbler.guidance.feedback import GuidanceCfg
+    from dexdribbler.learning.checkpoint import config_dict, train_cfg_from_state
+    from dexdribbler.tasks.commands import KickoffCfg
+
+    cfg = tiny_cfg(tmp_path, kickoff=KickoffCfg(fraction=0.5), guidance=GuidanceCfg(max_speed_mps=1.0),
+                   dr_curriculum_iterations=3)  # fmt: skip
+    rebuilt = train_cfg_from_state({"train_cfg": config_dict(cfg)}, num_envs=1)
+    assert rebuilt == dataclasses.replace(cfg, num_envs=1)
+    older = {k: v for k, v in config_dict(cfg).items() if k not in ("kickoff", "guidance")}  # an older checkpoint
+    assert train_cfg_from_state({"train_cfg": older}).guidance == GuidanceCfg()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
+import typing
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -63,16 +64,29 @@ def config_dict(cfg: object) -> dict[str, Any]:
     return dataclasses.asdict(cfg)  # type: ignore[call-overload]
 
 
+def dataclass_from_dict(cls: type, data: dict[str, Any]) -> Any:
+    """Rebuild a (nested) config dataclass from :func:`config_dict` output: nested dataclass
+    fields from their dicts, lists back to tuples; keys this version does not know are
+    dropped, fields an older file lacks keep their defaults."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value, kind = data[f.name], hints[f.name]
+        if dataclasses.is_dataclass(kind) and isinstance(value, dict):
+            value = dataclass_from_dict(kind, value)  # type: ignore[arg-type]
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)
+
+
 def train_cfg_from_state(state: dict[str, Any], **overrides: Any):
     """The TrainCfg a checkpoint was trained with, with ``overrides`` applied."""
-    from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg
-    from dexdribbler.tasks.commands import KickoffCfg
+    from dexdribbler.learning.config import TrainCfg
 
-    tc = dict(state["train_cfg"])
-    model = ModelCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in tc["model"].items()})
-    kick = {k: tuple(v) if isinstance(v, list) else v for k, v in tc.get("kickoff", {}).items()}  # older: none
-    nested = {"model": model, "ppo": PPOCfg(**tc["ppo"]), "kickoff": KickoffCfg(**kick)}
-    return TrainCfg(**{**tc, **nested, "resume": None, **overrides})
+    return dataclasses.replace(dataclass_from_dict(TrainCfg, state["train_cfg"]), **{"resume": None, **overrides})
 
 
 def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):
