@@ -1,0 +1,80 @@
+"""Where the time of one dribbling-task step goes, in the loop (caches as MuJoCo leaves them).
+
+    python scripts/profile_task_step.py [--num-envs 1024] [--threads 2] [--steps 200]
+
+Runs ``DribbleEnv.step`` with the benchmark's random actions (as ``dexdribbler bench sim
+--task``) under inference mode and one torch thread, and prints the mean milliseconds per step
+of the whole step and of its parts (each part timed by wrapping its function; the parts nest:
+``World.reset`` runs inside ``DribbleEnv.step``, ``ObservationHistory.fill`` inside the
+observations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+import torch
+
+import dexdribbler.tasks.env as env_module
+from dexdribbler.sim.world import World
+from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.tasks.history import ObservationHistory
+from dexdribbler.utils.threads import torch_threads
+
+PARTS = {
+    "World.step (physics + world bookkeeping)": (World, "step"),
+    "World.reset": (World, "reset"),
+    "read_snapshot": (env_module, "read_snapshot"),
+    "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
+    "DribbleEnv._observations": (DribbleEnv, "_observations"),
+    "ObservationHistory.fill (episode starts)": (ObservationHistory, "fill"),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--num-envs", type=int, default=1024)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=200)
+    args = parser.parse_args()
+    totals: dict[str, float] = defaultdict(float)
+
+    def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def wrapper(*a: Any, **k: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                totals[name] += time.perf_counter() - start
+
+        return wrapper
+
+    for name, (owner, attr) in PARTS.items():
+        setattr(owner, attr, timed(name, getattr(owner, attr)))
+    env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads)
+    gen = torch.Generator().manual_seed(0)
+    actions = [0.5 * torch.randn(args.num_envs, env.num_actions, generator=gen) for _ in range(8)]
+    with torch_threads(1), torch.inference_mode():
+        for i in range(5):  # warm-up
+            env.step(actions[i % 8])
+        totals.clear()
+        start = time.perf_counter()
+        for i in range(args.steps):
+            env.step(actions[i % 8])
+        whole = time.perf_counter() - start
+    env.close()
+    print(f"{args.num_envs} envs, {args.threads} physics threads, {args.steps} steps")
+    print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
+    for name in PARTS:
+        print(f"  {name:46s} {1e3 * totals[name] / args.steps:7.2f} ms/step")
+
+
+if __name__ == "__main__":
+    main()
