@@ -140,12 +140,12 @@ def test_shaping_off_returns_the_unshaped_reward() -> None:
     env = make_env(3, shaping=ShapingCfg(mode="off"))
     for _ in range(3):
         env.step(0.3 * torch.randn(3, 12))
-    unshaped = env.episode_sums[:, -2]
-    torch.testing.assert_close(env.episode_sums[:, -1], unshaped)
+    unshaped = env.episode_sums[-2]
+    torch.testing.assert_close(env.episode_sums[-1], unshaped)
     shaped_env = make_env(3)
     for _ in range(3):
         shaped_env.step(0.3 * torch.randn(3, 12))
-    assert not torch.allclose(shaped_env.episode_sums[:, -1], shaped_env.episode_sums[:, -2])
+    assert not torch.allclose(shaped_env.episode_sums[-1], shaped_env.episode_sums[-2])
 
 
 def test_same_seed_same_rollout() -> None:
@@ -184,8 +184,21 @@ def test_kickoff_starts_behind_the_ball_facing_the_command() -> None:
     # none: the world's random starts (the ball somewhere around the robot)
     plain = read_snapshot(make_env(64, **quiet_cfg()).world, env.device)
     assert plain.ball_pos_b[:, 1].abs().max() > 0.2
+    assert s.ball_vel_w[:, :2].abs().max() < 1e-6  # at rest by default
     with pytest.raises(ValueError, match="kickoff fraction must be in"):
         KickoffCfg(fraction=1.5)
+    with pytest.raises(ValueError, match="ball_speed_fraction must be in"):
+        KickoffCfg(ball_speed_fraction=-0.5)
+
+
+def test_kickoff_ball_can_start_rolling_at_the_command() -> None:
+    from dexdribbler.tasks.commands import KickoffCfg
+
+    kick = KickoffCfg(fraction=1.0, yaw_noise_rad=0.0, ball_speed_fraction=0.5)
+    env = make_env(32, **quiet_cfg(), kickoff=kick)
+    s = read_snapshot(env.world, env.device)
+    torch.testing.assert_close(s.ball_vel_w[:, :2], 0.5 * env.command_w, atol=1e-4, rtol=1e-4)
+    assert env.command_w.norm(dim=-1).max() > 1.0
 
 
 def test_cached_dr_parameters_follow_every_resample() -> None:

@@ -42,6 +42,31 @@ def test_episode_starts_fill_their_rows_and_leave_the_previous_window_intact() -
     assert history.flat().data_ptr() == before
 
 
+def test_random_pushes_fills_and_edits_match_a_plain_history() -> None:
+    """Against a naive (N, H, D) history that rolls and fills in place: the same windows after
+    every step, whatever mix of episode starts and newest-step edits, and the window handed out
+    one step earlier unchanged by the next step."""
+    gen = torch.Generator().manual_seed(3)
+    n, length, dim = 6, 4, 3
+    history, plain = ObservationHistory(n, length, dim, "cpu"), torch.zeros(n, length, dim)
+    for k in range(40):  # several wrap-arounds and buffer switches
+        held = history.flat()
+        snapshot = held.clone()
+        step = torch.randn(n, dim, generator=gen)
+        fresh = torch.rand(n, generator=gen) < 0.3
+        history.push(step)
+        history.fill(step, fresh)
+        plain = torch.cat([plain[:, 1:], step[:, None]], dim=1)
+        plain[fresh] = step[fresh, None].expand(-1, length, -1)
+        if k % 3 == 0:  # an experiment edits the newest step of some rows
+            rows = torch.rand(n, generator=gen) < 0.5
+            values = torch.randn(int(rows.sum()), 2, generator=gen)
+            history.set_latest(slice(1, 3), values, rows)
+            plain[rows, -1, 1:3] = values
+        torch.testing.assert_close(held, snapshot)
+        torch.testing.assert_close(history.window, plain)
+
+
 def test_bad_length_is_rejected() -> None:
     with pytest.raises(ValueError, match="history length must be >= 1, got 0"):
         ObservationHistory(2, 0, 3, "cpu")

@@ -65,6 +65,10 @@ def test_task_reward_terms() -> None:
     # ball ahead of the robot, robot facing it, command along it: yaw reward 1
     yaw_r = R.dribbling_robot_ball_yaw(torch.tensor([[1.0, 0, 0]]), torch.zeros(1, 3), c, torch.tensor([0.0]))
     assert yaw_r.item() == pytest.approx(1.0)
+    # the body at the command: 1; at rest under a 1 m/s command: exp(-1 / 0.25)
+    assert R.tracking_lin_vel(c, torch.tensor([[1.0, 0.0, 0.3]]), 0.25).item() == 1.0
+    assert R.tracking_lin_vel(c, torch.zeros(1, 3), 0.25).item() == pytest.approx(math.exp(-4.0))
+    assert R.RewardScales().tracking_lin_vel == 0.0  # not in the DribbleBot set
 
 
 def test_gait_and_penalty_terms() -> None:

@@ -182,7 +182,7 @@ def _observe_command(env: DribbleEnv, obs: TensorDict) -> TensorDict:
     """Put the current command into the newest step of the policy history (the env wrote
     the previous one when it produced ``obs``)."""
     step = env.step_obs_dim
-    env.history[:, -1, step - 2 : step] = env.command_w
+    env.observation_history.set_latest(slice(step - 2, step), env.command_w)
     obs["policy"] = env.history.reshape(env.num_envs, -1)
     return obs
 

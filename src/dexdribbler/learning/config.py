@@ -24,6 +24,7 @@ from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+from dexdribbler.tasks.rewards import RewardCfg
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
 METHODS: tuple[str, ...] = ("dexdribbler", "dribblebot_plus", "dribblebot")
@@ -127,6 +128,8 @@ class TrainCfg:
             (``tasks/commands.py``; 0: every start random).
         guidance: the feedback controller of the dynamic supervision (used where the preset
             shapes; logged for all).
+        rewards: the reward terms' scales and kernels (default: the released DribbleBot values,
+            notes section 5; identical for the three presets unless changed here).
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
@@ -150,6 +153,7 @@ class TrainCfg:
     keep_last: int = 3
     kickoff: KickoffCfg = field(default_factory=KickoffCfg)
     guidance: GuidanceCfg = field(default_factory=GuidanceCfg)
+    rewards: RewardCfg = field(default_factory=RewardCfg)
     dr_curriculum_iterations: int = 0
     model: ModelCfg = field(default_factory=ModelCfg)
     ppo: PPOCfg = field(default_factory=cpu_ppo)
@@ -181,9 +185,11 @@ def env_cfg_for(
     shaping: str = "preset",
     kickoff: KickoffCfg | None = None,
     guidance: GuidanceCfg | None = None,
+    rewards: RewardCfg | None = None,
 ) -> DribbleEnvCfg:
-    """The dribbling task of one method preset (everything else identical); ``kickoff`` and
-    ``guidance`` replace the base's episode starts and feedback controller (training options)."""
+    """The dribbling task of one method preset (everything else identical); ``kickoff``,
+    ``guidance`` and ``rewards`` replace the base's episode starts, feedback controller and
+    reward settings (training options)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
@@ -194,5 +200,5 @@ def env_cfg_for(
     assert isinstance(observations, ObservationCfg)
     return dataclasses.replace(
         base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff,
-        guidance=guidance or base.guidance,
+        guidance=guidance or base.guidance, rewards=rewards or base.rewards,
     )  # fmt: skip

@@ -112,7 +112,8 @@ class Trainer:
         seed = cfg.seed + self.rank
         torch.manual_seed(seed)
         np.random.seed(seed)
-        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, kickoff=cfg.kickoff, guidance=cfg.guidance)
+        options = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
+        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **options)
         self.env = DribbleEnv(
             env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device
         )

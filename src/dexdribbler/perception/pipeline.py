@@ -146,7 +146,7 @@ class PerceptionPipeline:
         for i in range(env.num_envs):
             estimate = self.perceive(i)["estimate_b"]
             if estimate is not None:
-                env.history[i, -1, ball] = torch.as_tensor(estimate, dtype=env.history.dtype)
+                env.observation_history.set_latest(ball, torch.as_tensor(estimate, dtype=env.history.dtype), i)
         obs["policy"] = env.history.reshape(env.num_envs, -1)
         return obs
 

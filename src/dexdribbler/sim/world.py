@@ -66,6 +66,14 @@ def quat_rotate_inverse(quat_wxyz: torch.Tensor, vec_w: torch.Tensor) -> torch.T
     return vec_w - w * t + torch.cross(xyz, t, dim=-1)
 
 
+def max_contact_force(contact_xyz: torch.Tensor) -> torch.Tensor:
+    """(N, substeps, 3 B) contact forces (x, y, z of each body) -> (N, B): max over the
+    substeps of |F|. The squares are summed by three strided adds (a reduction over a last
+    dimension of 3 is several times slower on the CPU)."""
+    sq = contact_xyz.square()
+    return (sq[..., 0::3] + sq[..., 1::3] + sq[..., 2::3]).amax(dim=1).sqrt()
+
+
 def yaw_from_quat(quat_wxyz: torch.Tensor) -> torch.Tensor:
     """Heading (rad) of unit quaternions (w, x, y, z)."""
     w, x, y, z = quat_wxyz.unbind(-1)
@@ -188,8 +196,7 @@ class World:
     @property
     def body_contact_force(self) -> torch.Tensor:
         """(N, contact bodies) largest contact force magnitude over the last step's substeps."""
-        data = self.backend.sensordata[:, :, self.index.body_contact]
-        return data.reshape(self.num_envs, data.shape[1], -1, 3).norm(dim=-1).amax(dim=1)
+        return max_contact_force(self.backend.sensordata[:, :, self.index.body_contact])
 
     @property
     def joint_torque(self) -> torch.Tensor:
@@ -252,12 +259,12 @@ class World:
         return self.cfg.ball.radius_m + self.terrain.height_at(ball_xy[:, 0], ball_xy[:, 1]) + 0.005
 
     def place_ball_ahead(
-        self, env_ids: np.ndarray, distance_m: np.ndarray | float, speed_mps: float = 0.0,
+        self, env_ids: np.ndarray, distance_m: np.ndarray | float, speed_mps: np.ndarray | float = 0.0,
         yaw_rad: np.ndarray | None = None,
     ) -> np.ndarray:  # fmt: skip
         """Put the ball of each env ``distance_m`` in front of its robot, rolling forward at
-        ``speed_mps``; with ``yaw_rad``, first turn the robot (level, as after a reset) to that
-        heading. Returns the headings (n, 2) in the world frame."""
+        ``speed_mps`` (one value, or one per env); with ``yaw_rad``, first turn the robot (level,
+        as after a reset) to that heading. Returns the headings (n, 2) in the world frame."""
         ids = np.asarray(env_ids, dtype=np.int64)
         qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
         b, c, v = self.index.base_qpos.start, self.index.ball_qpos.start, self.index.ball_qvel.start
@@ -269,7 +276,7 @@ class World:
         qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
         qpos[:, c + 2] = self._ball_rest_height(qpos[:, c : c + 2])
         qvel[:, v : v + 6] = 0.0
-        _set_rolling(qvel, v, speed_mps * heading, self.cfg.ball.radius_m)
+        _set_rolling(qvel, v, np.asarray(speed_mps, dtype=np.float64).reshape(-1, 1) * heading, self.cfg.ball.radius_m)
         self._modify_state(ids, qpos, qvel)
         return heading
 

@@ -47,11 +47,15 @@ class KickoffCfg:
         fraction: share of episodes that start with a kick-off (0 disables).
         ball_distance_m: range of the ball's distance in front of the base (m).
         yaw_noise_rad: the robot faces the command direction within +- this (rad).
+        ball_speed_fraction: the ball starts rolling straight ahead at this fraction of the
+            commanded speed (0: at rest; 1: a ball already moving as commanded, the situation
+            the feedback guidance is built for).
     """
 
     fraction: float = 0.0
     ball_distance_m: tuple[float, float] = (0.4, 0.6)
     yaw_noise_rad: float = 0.3
+    ball_speed_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.fraction <= 1.0:
@@ -59,6 +63,8 @@ class KickoffCfg:
         low, high = self.ball_distance_m
         if not 0.0 < low <= high:
             raise ValueError(f"kickoff ball_distance_m={self.ball_distance_m}: need 0 < low <= high")
+        if not 0.0 <= self.ball_speed_fraction <= 2.0:
+            raise ValueError(f"kickoff ball_speed_fraction must be in [0, 2], got {self.ball_speed_fraction}")
 
 
 def kickoff_yaw(command_w: torch.Tensor, noise_rad: torch.Tensor) -> torch.Tensor:

@@ -96,7 +96,7 @@ class DribbleEnv(VecEnv):
         self._term_names: list[str] | None = None
         self._tracking_term = 0  # column of dribbling_ball_vel among the stacked terms
         self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
-        self.episode_sums = z(n, len(R.RewardScales().items()) + 2)
+        self.episode_sums = z(len(R.RewardScales().items()) + 2, n)  # term-major: every term, unshaped, shaped
         self.extras: dict[str, object] = {}
         self._latest: dict[str, torch.Tensor] = {}
         self._dr_cache_version = -1
@@ -159,10 +159,10 @@ class DribbleEnv(VecEnv):
         self.last_last_target.copy_(self.last_target)
         self.last_target.copy_(target)
         self.last_joint_vel.copy_(s.joint_vel)
-        # episode sums of every term, the unshaped and the shaped reward: one (N, T + 2) add
-        self.episode_sums.add_(torch.cat([guidance["terms_and_unshaped"], reward[:, None]], dim=-1))
+        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
+        self.episode_sums.add_(torch.cat([guidance["terms"], guidance["unshaped"][None], reward[None]]))
         self._push_ball_history(s)
-        tracking = guidance["terms_and_unshaped"][:, self._tracking_term].mean() / self.dt_s
+        tracking = guidance["terms"][self._tracking_term].mean() / self.dt_s
         resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
         resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
         if resample.any():
@@ -221,13 +221,14 @@ class DribbleEnv(VecEnv):
                 target, self.last_target, self.last_last_target, self.last_action
             ),
             "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
+            "tracking_lin_vel": R.tracking_lin_vel(self.command_w, s.base_lin_vel_w, rc.body_vel_sigma),
         }
         if self._term_names is None:
             self._term_names = list(terms)
             self._tracking_term = self._term_names.index("dribbling_ball_vel")
             positive_w, negative_w = R.scale_vectors(self._term_names, rc.scales, self.dt_s)
             self._term_weights = (positive_w.to(self.device), negative_w.to(self.device))
-        stacked = torch.stack(list(terms.values()), dim=-1)
+        stacked = torch.stack(list(terms.values()))  # (T, N)
         reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma)
         # dynamic supervision (training only; never an observation)
         self.integral_w.copy_(
@@ -268,7 +269,8 @@ class DribbleEnv(VecEnv):
             "foot_targets_w": s.base_pos_w[:, None, :2] + rotate_yaw(s.yaw[:, None], targets_yaw),
         }
         guidance = {
-            "terms_and_unshaped": torch.cat([stacked, reward[:, None]], dim=-1),
+            "terms": stacked,
+            "unshaped": reward,
             "vel_error": vel_error,
             "foot_error": foot_error,
             "factor": shaping_factor(foot_error, self.dt_s, cfg.shaping),
@@ -318,9 +320,11 @@ class DribbleEnv(VecEnv):
         self._dr_cache_version = dr.version
         return self._dr_cache
 
-    def _privileged(self, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+    def _critic(self, clean: torch.Tensor, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+        """The current step observation and the privileged state, in one concatenation."""
         return torch.cat(
             [
+                clean,
                 s.base_lin_vel_b,
                 s.base_ang_vel_b,
                 s.base_height[:, None],
@@ -347,7 +351,7 @@ class DribbleEnv(VecEnv):
             self.observation_history.push(noisy)
         self.observation_history.fill(noisy, self.episode_length_buf == 0)
         params = self._dr_params()
-        critic = torch.cat([clean, self._privileged(s, params)], dim=-1).clamp(-clip, clip)
+        critic = self._critic(clean, s, params).clamp_(-clip, clip)
         return TensorDict(
             {
                 "policy": self.observation_history.flat(),
@@ -374,8 +378,12 @@ class DribbleEnv(VecEnv):
         low, high = kick.ball_distance_m
         distance = low + (high - low) * torch.rand(m, generator=self.generator)
         kick_ids = ids.cpu()[chosen]
-        yaw = kickoff_yaw(self.command_w[kick_ids.to(self.device)].cpu(), noise)
-        self.world.place_ball_ahead(kick_ids.numpy(), distance.double().numpy(), 0.0, yaw.double().numpy())
+        command_w = self.command_w[kick_ids.to(self.device)].cpu()
+        speed = kick.ball_speed_fraction * command_w.norm(dim=-1)
+        yaw = kickoff_yaw(command_w, noise)
+        self.world.place_ball_ahead(
+            kick_ids.numpy(), distance.double().numpy(), speed.double().numpy(), yaw.double().numpy()
+        )
 
     def _reset_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
         self.episode_length_buf[ids] = 0
@@ -386,7 +394,7 @@ class DribbleEnv(VecEnv):
         self.last_target[ids] = self.default_joint_pos
         self.last_last_target[ids] = self.default_joint_pos
         self.last_joint_vel[ids] = 0.0
-        self.episode_sums[ids] = 0.0
+        self.episode_sums[:, ids] = 0.0
         rate = self.world.randomizer.params.camera_frame_rate[:, 0]
         self.frame_rate.copy_(torch.from_numpy(rate))
         self._fill_ball_buffers(ids, s)
@@ -400,7 +408,7 @@ class DribbleEnv(VecEnv):
     def _episode_log(self, ids: torch.Tensor, causes: dict[str, torch.Tensor]) -> dict[str, float]:
         seconds = (self.episode_length_buf[ids].float() * self.dt_s).clamp_min(self.dt_s)
         names = [*(self._term_names or []), "unshaped_reward", "total_reward"]
-        means = (self.episode_sums[ids] / seconds[:, None]).mean(dim=0).tolist()
+        means = (self.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())
         counts = torch.stack([causes[name][ids] for name in TERMINATION_CAUSES], dim=-1).sum(dim=0).tolist()
@@ -409,7 +417,8 @@ class DribbleEnv(VecEnv):
 
     @property
     def history(self) -> torch.Tensor:
-        """(N, history_length, step_obs_dim), oldest first: a view (``tasks/history.py``)."""
+        """(N, history_length, step_obs_dim), oldest first: a read-only view (``tasks/history.py``;
+        edit the newest step with ``observation_history.set_latest``)."""
         return self.observation_history.window
 
     def reset_history(self) -> None:

@@ -10,8 +10,13 @@ storage only after the next ``step`` returns.
   window (the move writes slots [0, H - 1) while the previous window lies in [H, 2H)).
 - An episode start fills that env's history with its first step observation. The new window
   shares H - 1 slots with the previous one, so filling in place would overwrite the ended
-  episode's last observation; the window first moves to a second buffer (one copy of the
-  window, only on steps that start episodes).
+  episode's last observation. Two buffers therefore take every push in lockstep, and a step
+  that starts episodes switches to the buffer that does not hold the previous window and
+  fills there. The rows filled in one buffer are stale in the other until the next switch
+  copies just those rows across: the cost is two pushes per step and the filled rows' windows,
+  not a copy of the whole history.
+- Edits of the newest step from outside (an experiment's command, a perceived ball) go
+  through :meth:`ObservationHistory.set_latest`, which writes both buffers.
 """
 
 from __future__ import annotations
@@ -27,35 +32,51 @@ class ObservationHistory:
             raise ValueError(f"history length must be >= 1, got {length}")
         self.length = length
         self._buffers = tuple(torch.zeros(num_envs, 2 * length, step_dim, device=device) for _ in range(2))
-        self._buffer = self._buffers[0]
+        # rows of each buffer that are behind the other one (filled there, not here)
+        self._stale = tuple(torch.zeros(num_envs, dtype=torch.bool, device=device) for _ in range(2))
+        self._active = 0
         self._start = 0
+
+    def _window_of(self, k: int) -> torch.Tensor:
+        return self._buffers[k][:, self._start : self._start + self.length]
 
     @property
     def window(self) -> torch.Tensor:
-        """(N, H, D), oldest first: a view of the current buffer."""
-        return self._buffer[:, self._start : self._start + self.length]
+        """(N, H, D), oldest first: a view of the active buffer (read it; edit the newest step
+        with :meth:`set_latest`)."""
+        return self._window_of(self._active)
 
     def flat(self) -> torch.Tensor:
         """(N, H D): the window as the policy observation (a view, no copy)."""
-        return self.window.reshape(self._buffer.shape[0], -1)
+        return self.window.reshape(self._buffers[0].shape[0], -1)
 
     def push(self, step_obs: torch.Tensor) -> None:
         """Append one step (N, D), dropping the oldest, without touching the previous window."""
         start = self._start + 1
-        if start + self.length > self._buffer.shape[1]:
-            self._buffer[:, : self.length - 1] = self._buffer[:, start : start + self.length - 1]
-            start = 0
-        self._start = start
-        self._buffer[:, start + self.length - 1] = step_obs
+        wrap = start + self.length > self._buffers[0].shape[1]
+        for buffer in self._buffers:
+            if wrap:
+                buffer[:, : self.length - 1] = buffer[:, start : start + self.length - 1]
+            buffer[:, (0 if wrap else start) + self.length - 1] = step_obs
+        self._start = 0 if wrap else start
 
     def fill(self, step_obs: torch.Tensor, fresh: torch.Tensor) -> None:
         """Every slot of the envs in the mask ``fresh`` (N,) = their step observation (N, D);
         the previous window stays intact (see module docstring)."""
         if not bool(fresh.any()):
             return
-        window = self.window
-        first, second = self._buffers
-        other = second if self._buffer is first else first
-        other[:, : self.length] = window
-        self._buffer, self._start = other, 0
-        self.window[fresh] = step_obs[fresh, None].expand(-1, self.length, -1)
+        held, other = self._active, 1 - self._active
+        stale = self._stale[other]
+        if bool(stale.any()):
+            rows = stale.nonzero().squeeze(-1)
+            self._window_of(other)[rows] = self._window_of(held)[rows]
+            stale.zero_()
+        self._active = other
+        self._window_of(other)[fresh] = step_obs[fresh, None].expand(-1, self.length, -1)
+        self._stale[held].logical_or_(fresh)
+
+    def set_latest(self, columns: slice, values: torch.Tensor, rows: torch.Tensor | slice | int = slice(None)) -> None:
+        """Overwrite columns of the newest step (of ``rows``) in both buffers."""
+        newest = self._start + self.length - 1
+        for buffer in self._buffers:
+            buffer[rows, newest, columns] = values

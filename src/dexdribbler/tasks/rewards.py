@@ -41,6 +41,9 @@ class RewardScales:
     action_smoothness_1: float = -0.1
     action_smoothness_2: float = -0.1
     dof_pos_limits: float = -10.0
+    tracking_lin_vel: float = 0.0
+    """Not in the DribbleBot set (0 in every preset): a locomotion aid for short budgets, see
+    :func:`tracking_lin_vel`."""
 
     def items(self) -> list[tuple[str, float]]:
         return [(f.name, getattr(self, f.name)) for f in fields(self)]
@@ -55,6 +58,7 @@ class RewardCfg:
         contact_force_sigma: sigma of tracking_contacts_shaped_force (N^2).
         contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
         ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
+        body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         collision_threshold_n: contact force above which a penalised body counts.
         soft_joint_limit: fraction of each joint range inside which dof_pos_limits is 0.
@@ -64,6 +68,7 @@ class RewardCfg:
     contact_force_sigma: float = 100.0
     contact_vel_sigma: float = 10.0
     ball_vel_sigma: float = 0.25
+    body_vel_sigma: float = 0.25
     negative_sigma: float = 0.02
     collision_threshold_n: float = 0.1
     soft_joint_limit: float = 0.9
@@ -127,6 +132,14 @@ def dribbling_ball_vel_angle(command_w: torch.Tensor, ball_vel_w: torch.Tensor) 
     return 1.0 - wrap_to_pi(angle).square() / math.pi**2
 
 
+def tracking_lin_vel(command_w: torch.Tensor, base_lin_vel_w: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-|c - v_base,xy|^2 / sigma), world frame: the body moves at the ball's commanded
+    velocity. Walk-these-ways' velocity-tracking term (there against a body command, sigma
+    0.25), not part of the DribbleBot set: with ``--rewards.scales.tracking-lin-vel`` it teaches
+    walking, which the dribbling terms reward only weakly (docs/learning.md)."""
+    return torch.exp(-(command_w - base_lin_vel_w[:, :2]).square().sum(dim=-1) / sigma)
+
+
 def collision(contact_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
     """Number of penalised bodies in contact above the threshold."""
     return (contact_force > threshold_n).float().sum(dim=-1)
@@ -188,13 +201,15 @@ def scale_vectors(names: list[str], scales: RewardScales, dt_s: float) -> tuple[
 def combine_stacked(
     stacked: torch.Tensor, positive_w: torch.Tensor, negative_w: torch.Tensor, negative_sigma: float
 ) -> torch.Tensor:
-    """r = r_pos exp(r_neg / sigma) from stacked terms (N, T) and the group weights (T,)."""
-    return (stacked @ positive_w) * torch.exp((stacked @ negative_w) / negative_sigma)
+    """r = r_pos exp(r_neg / sigma) from term-major stacked terms (T, N) and the group weights
+    (T,). Term-major because stacking T tensors of (N,) along a new first dim is a plain copy
+    of each, several times faster on the CPU than interleaving them into (N, T)."""
+    return (positive_w @ stacked) * torch.exp((negative_w @ stacked) / negative_sigma)
 
 
 def combine(terms: dict[str, torch.Tensor], scales: RewardScales, dt_s: float, negative_sigma: float) -> torch.Tensor:
     """r = r_pos exp(r_neg / sigma) with each term times scale and dt (released code)."""
     names = list(terms)
     positive_w, negative_w = scale_vectors(names, scales, dt_s)
-    stacked = torch.stack([terms[n] for n in names], dim=-1)
+    stacked = torch.stack([terms[n] for n in names])
     return combine_stacked(stacked, positive_w.to(stacked), negative_w.to(stacked), negative_sigma)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from dexdribbler.sim.world import World, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.sim.world import World, max_contact_force, quat_rotate_inverse, yaw_from_quat
 
 
 @dataclass
@@ -72,7 +72,7 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
     qpos = backend.qpos[rows].to(device=device, dtype=torch.float32)
     qvel = backend.qvel[rows].to(device=device, dtype=torch.float32)
     sensors = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
-    contact = backend.sensordata[rows][:, :, idx.body_contact].to(device=device, dtype=torch.float32)
+    body_force = max_contact_force(backend.sensordata[rows][:, :, idx.body_contact])
     n = qpos.shape[0]
     offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
     offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
@@ -126,5 +126,5 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
         foot_force=sensors[:, idx.foot_force].reshape(n, -1, 3).norm(dim=-1),
         reference_pos_b=body[:, 4],
         reference_vel_b=body[:, 5],
-        body_contact_force=contact.reshape(n, contact.shape[1], -1, 3).square().sum(dim=-1).amax(dim=1).sqrt(),
+        body_contact_force=body_force.to(device=device, dtype=torch.float32),
     )
