@@ -109,7 +109,6 @@ def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
     from dexdribbler.guidance.feedback import GuidanceCfg
     from dexdribbler.learning.checkpoint import config_dict, train_cfg_from_state
     from dexdribbler.tasks.commands import KickoffCfg
-
     from dexdribbler.tasks.rewards import RewardCfg, RewardScales
 
     rewards = RewardCfg(scales=RewardScales(dribbling_robot_ball_vel=4.0))

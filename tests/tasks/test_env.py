@@ -212,3 +212,15 @@ def test_cached_dr_parameters_follow_every_resample() -> None:
             dr.sample(np.array([3]), ("ball_drag",))  # an interval resample of one field
         full = torch.from_numpy(dr.params.privileged(dr.cfg, dr.drag_range)).float()
         torch.testing.assert_close(env._dr_params(), full)
+
+
+def test_guidance_state_gives_world_frame_foot_targets_around_the_robot() -> None:
+    env = make_env(4, **quiet_cfg())
+    assert env.guidance_state == {}  # nothing before the first step
+    env.step(torch.zeros(4, 12))
+    state = env.guidance_state
+    assert state["v_ref_w"].shape == (4, 2) and state["foot_targets_w"].shape == (4, 4, 2)
+    offset = state["foot_targets_w"] - env.world.base_pos_w[:, None, :2].float()
+    # nominal stance x +-0.225, y +-0.15 around the base (0.27 m), plus the Raibert offsets
+    distance = offset.norm(dim=-1)
+    assert distance.min() > 0.1 and distance.max() < 0.6

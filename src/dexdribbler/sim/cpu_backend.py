@@ -57,6 +57,7 @@ class CpuBackend(Backend):
         self.threads = threads
         self.device = torch.device("cpu")
         self.models = [copy.copy(model) for _ in range(num_envs)]
+        self._views: dict[str, list[np.ndarray]] = {}
         self._datas = [mujoco.MjData(model) for _ in range(threads)]
         self._pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
         self.nstate = mujoco.mj_stateSize(model, STATE_SPEC)
@@ -107,18 +108,27 @@ class CpuBackend(Backend):
         values = np.asarray(values)
         if len(values) != len(ids):
             raise ValueError(f"set_model_field({name!r}): {len(values)} values for {len(ids)} envs")
+        views = self._field_views(name)
         for value, env in zip(values, ids, strict=True):
-            getattr(self.models[env], name)[index] = value
+            views[env][index] = value
 
     def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:
         ids = np.asarray(env_ids.cpu(), dtype=np.int64)
         for name, _, values in updates:
             if len(values) != len(ids):
                 raise ValueError(f"set_model_fields({name!r}): {len(values)} values for {len(ids)} envs")
+        views = [(self._field_views(name), index, values) for name, index, values in updates]
         for row, env in enumerate(ids):
-            model = self.models[env]
-            for name, index, values in updates:
-                getattr(model, name)[index] = values[row]
+            for field, index, values in views:
+                field[env][index] = values[row]
+
+    def _field_views(self, name: str) -> list[np.ndarray]:
+        """Every env's array ``name`` (views into the models' memory, which lives as long as
+        the models), looked up once: the attribute lookup costs as much as the write."""
+        views = self._views.get(name)
+        if views is None:
+            views = self._views[name] = [getattr(m, name) for m in self.models]
+        return views
 
     def get_model_field(self, name: str, env_id: int) -> np.ndarray:
         return np.array(getattr(self.models[env_id], name))

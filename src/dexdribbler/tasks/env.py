@@ -264,10 +264,8 @@ class DribbleEnv(VecEnv):
             vel_error,
             self.dt_s,
         )
-        self._latest = {
-            "v_ref_w": v_ref_w,
-            "foot_targets_w": s.base_pos_w[:, None, :2] + rotate_yaw(s.yaw[:, None], targets_yaw),
-        }
+        # what the viewer draws; the world-frame foot targets are formed only when asked for
+        self._latest = {"v_ref_w": v_ref_w, "targets_yaw": targets_yaw, "base_pos_w": s.base_pos_w, "yaw": s.yaw}
         guidance = {
             "terms": stacked,
             "unshaped": reward,
@@ -445,8 +443,13 @@ class DribbleEnv(VecEnv):
 
     @property
     def guidance_state(self) -> dict[str, torch.Tensor]:
-        """Reference velocity and Raibert foot targets (world frame) of the last step."""
-        return self._latest
+        """Reference velocity and Raibert foot targets (world frame) of the last step (empty
+        before the first step)."""
+        latest = self._latest
+        if not latest:
+            return {}
+        foot_targets_w = latest["base_pos_w"][:, None, :2] + rotate_yaw(latest["yaw"][:, None], latest["targets_yaw"])
+        return {"v_ref_w": latest["v_ref_w"], "foot_targets_w": foot_targets_w}
 
     def close(self) -> None:
         self.world.close()

@@ -58,8 +58,8 @@ def clock_inputs(indices: torch.Tensor) -> torch.Tensor:
 def desired_contact_states(indices: torch.Tensor, kappa: float) -> torch.Tensor:
     """Smoothed stance indicator (N, 4): ~1 for f in [0, 0.5), ~0 in [0.5, 1)."""
 
-    def cdf(x: torch.Tensor) -> torch.Tensor:
-        return 0.5 * (1.0 + torch.erf(x / (kappa * math.sqrt(2.0))))
-
     f = torch.remainder(indices, 1.0)
-    return cdf(f) * (1.0 - cdf(f - 0.5)) + cdf(f - 1.0) * (1.0 - cdf(f - 1.5))
+    # Phi(f - s) for the four shifts s = 0, 0.5, 1, 1.5 in one batch: Phi(x) = (1 + erf(x / (kappa sqrt 2))) / 2
+    shifts = torch.tensor([0.0, 0.5, 1.0, 1.5], dtype=f.dtype, device=f.device).view(4, *([1] * f.dim()))
+    cdf = 0.5 * (1.0 + torch.erf((f - shifts) / (kappa * math.sqrt(2.0))))
+    return cdf[0] * (1.0 - cdf[1]) + cdf[2] * (1.0 - cdf[3])
