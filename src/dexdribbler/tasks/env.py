@@ -264,8 +264,10 @@ class DribbleEnv(VecEnv):
             vel_error,
             self.dt_s,
         )
-        # what the viewer draws; the world-frame foot targets are formed only when asked for
-        self._latest = {"v_ref_w": v_ref_w, "targets_yaw": targets_yaw, "base_pos_w": s.base_pos_w, "yaw": s.yaw}
+        # what the viewer draws; the world-frame foot targets are formed only when asked for (the
+        # base pose is copied: resets later in the step overwrite the snapshot's rows in place)
+        base = {"base_pos_w": s.base_pos_w[:, :2].clone(), "yaw": s.yaw.clone()}
+        self._latest = {"v_ref_w": v_ref_w, "targets_yaw": targets_yaw, **base}
         guidance = {
             "terms": stacked,
             "unshaped": reward,
@@ -448,7 +450,7 @@ class DribbleEnv(VecEnv):
         latest = self._latest
         if not latest:
             return {}
-        foot_targets_w = latest["base_pos_w"][:, None, :2] + rotate_yaw(latest["yaw"][:, None], latest["targets_yaw"])
+        foot_targets_w = latest["base_pos_w"][:, None] + rotate_yaw(latest["yaw"][:, None], latest["targets_yaw"])
         return {"v_ref_w": latest["v_ref_w"], "foot_targets_w": foot_targets_w}
 
     def close(self) -> None:
