@@ -1,12 +1,15 @@
 """Where the time of one dribbling-task step goes, in the loop (caches as MuJoCo leaves them).
 
-    python scripts/profile_task_step.py [--num-envs 1024] [--threads 2] [--steps 200]
+    python scripts/profile_task_step.py [--num-envs 1024] [--threads 2] [--steps 200] [--count-ops]
 
 Runs ``DribbleEnv.step`` with the benchmark's random actions (as ``dexdribbler bench sim
 --task``) under inference mode and one torch thread, and prints the mean milliseconds per step
 of the whole step and of its parts (each part timed by wrapping its function; the parts nest:
 ``World.reset`` runs inside ``DribbleEnv.step``, ``ObservationHistory.fill`` inside the
-observations).
+observations). Then the same number of raw steps (``CpuBackend.raw_step``: the rollout alone,
+as ``bench sim`` times it) for comparison with the rollout inside the task step. ``--count-ops``
+also counts the torch operators one task step dispatches (top-level ``aten::`` calls under
+``torch.profiler``, over 20 steps).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from typing import Any
 import torch
 
 import dexdribbler.tasks.env as env_module
+from dexdribbler.sim.cpu_backend import CpuBackend
 from dexdribbler.sim.world import World
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
@@ -29,6 +33,7 @@ from dexdribbler.utils.threads import torch_threads
 
 PARTS = {
     "World.step (physics + world bookkeeping)": (World, "step"),
+    "CpuBackend._rollout (the physics alone)": (CpuBackend, "_rollout"),
     "World.reset": (World, "reset"),
     "read_snapshot": (env_module, "read_snapshot"),
     "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
@@ -42,6 +47,7 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--count-ops", action="store_true", help="count the torch ops of one step")
     args = parser.parse_args()
     totals: dict[str, float] = defaultdict(float)
 
@@ -69,11 +75,36 @@ def main() -> None:
         for i in range(args.steps):
             env.step(actions[i % 8])
         whole = time.perf_counter() - start
+        task_totals = dict(totals)  # the raw loop below calls the rollout too
+        start = time.perf_counter()
+        for _ in range(args.steps):
+            env.world.backend.raw_step(env.world.cfg.physics.substeps)
+        raw = time.perf_counter() - start
+        ops = count_ops(env, actions) if args.count_ops else None
     env.close()
     print(f"{args.num_envs} envs, {args.threads} physics threads, {args.steps} steps")
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
     for name in PARTS:
-        print(f"  {name:46s} {1e3 * totals[name] / args.steps:7.2f} ms/step")
+        print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")
+    print(f"{'raw step (rollout alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")
+    if ops is not None:
+        print(f"{'torch ops per task step':48s} {ops:7.0f}")
+
+
+def count_ops(env: DribbleEnv, actions: list[torch.Tensor], steps: int = 20) -> float:
+    """Top-level ``aten::`` operators per ``env.step`` (those not called by another aten op)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for i in range(steps):
+            env.step(actions[i % len(actions)])
+    events = prof.events()
+    top = [
+        e
+        for e in events
+        if e.name.startswith("aten::") and not (e.cpu_parent and e.cpu_parent.name.startswith("aten::"))
+    ]
+    return len(top) / steps
 
 
 if __name__ == "__main__":
