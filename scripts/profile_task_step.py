@@ -6,8 +6,8 @@ Runs ``DribbleEnv.step`` with the benchmark's random actions (as ``dexdribbler b
 --task``) under inference mode and one torch thread, and prints the mean milliseconds per step
 of the whole step and of its parts (each part timed by wrapping its function; the parts nest:
 ``World.reset`` runs inside ``DribbleEnv.step``, ``ObservationHistory.fill`` inside the
-observations). Then the same number of raw steps (``CpuBackend.raw_step``: the rollout alone,
-as ``bench sim`` times it) for comparison with the rollout inside the task step. ``--count-ops``
+observations). Then the same number of raw steps (``Backend.step`` with the actuator targets
+of the same actions, as ``bench sim`` times it) for comparison with the rollout inside the task step. ``--count-ops``
 also counts the torch operators one task step dispatches (top-level ``aten::`` calls under
 ``torch.profiler``, over 20 steps).
 """
@@ -76,9 +76,12 @@ def main() -> None:
             env.step(actions[i % 8])
         whole = time.perf_counter() - start
         task_totals = dict(totals)  # the raw loop below calls the rollout too
+        # as bench sim: the backend's step with the actuator targets of the same actions, cycled
+        clip = env.cfg.actions.clip
+        controls = [env.world.actuator_targets(env.joint_targets(a.clamp(-clip, clip))) for a in actions]
         start = time.perf_counter()
-        for _ in range(args.steps):
-            env.world.backend.raw_step(env.world.cfg.physics.substeps)
+        for i in range(args.steps):
+            env.world.backend.step(controls[i % 8], env.world.cfg.physics.substeps)
         raw = time.perf_counter() - start
         ops = count_ops(env, actions) if args.count_ops else None
     env.close()
@@ -86,7 +89,7 @@ def main() -> None:
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
     for name in PARTS:
         print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")
-    print(f"{'raw step (rollout alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")
+    print(f"{'raw step (Backend.step alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")
     if ops is not None:
         print(f"{'torch ops per task step':48s} {ops:7.0f}")
 

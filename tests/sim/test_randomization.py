@@ -31,6 +31,21 @@ def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
     assert priv[:, :-1].min() >= 0 and priv[:, :-1].max() <= 1
 
 
+def test_one_draw_gives_the_values_of_one_uniform_draw_per_parameter() -> None:
+    world = World(WorldCfg(), 4, seed=0, threads=1)
+    dr = world.randomizer
+    dr.rng = np.random.default_rng(7)
+    reference = np.random.default_rng(7)
+    ids = np.array([3, 1])
+    dr.sample(ids, ("motor_damping_scale", "payload_kg", "ball_drag"))
+    for name in ("motor_damping_scale", "payload_kg", "ball_drag"):  # field order
+        array = getattr(dr.params, name)
+        low, high = dr.sampling_range(name)
+        np.testing.assert_array_equal(array[ids], reference.uniform(low, high, size=(2, array.shape[1])))
+    assert dr.rng.random() == reference.random()  # and the stream goes on in step
+    world.close()
+
+
 def test_sampled_values_reach_each_env_model() -> None:
     world = World(WorldCfg(), 3, seed=1, threads=1)
     p, idx, base = world.randomizer.params, world.index, world.model

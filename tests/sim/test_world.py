@@ -10,7 +10,7 @@ import torch
 
 from dexdribbler.sim.backend import make_backend
 from dexdribbler.sim.terrains import TerrainCfg
-from dexdribbler.sim.world import World, WorldCfg, max_contact_force, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.sim.world import World, WorldCfg, quat_rotate_inverse, yaw_from_quat
 from tests.sim.helpers import quiet_world, stand
 
 
@@ -107,11 +107,13 @@ def test_standing_robot_feels_its_weight_on_the_feet() -> None:
     assert world.base_pos_w[0, 2].item() > 0.2
 
 
-def test_max_contact_force_is_the_largest_norm_over_substeps() -> None:
-    forces = torch.randn(5, 4, 3 * 7, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
-    expected = forces.reshape(5, 4, 7, 3).norm(dim=-1).amax(dim=1)
-    torch.testing.assert_close(max_contact_force(forces), expected)
-    assert max_contact_force(forces).shape == (5, 7)
+def test_body_contact_force_is_read_at_the_end_of_the_step() -> None:
+    world = quiet_world(2)
+    world.step(stand(world))
+    world.backend.sensordata[:, :-1, world.index.body_contact] = 100.0  # earlier substeps do not count
+    assert world.body_contact_force.max().item() == 0.0
+    world.backend.sensordata[1, -1, world.index.body_contact.start + 3] = -6.0  # body 1, x
+    assert world.body_contact_force[1, 1].item() == 6.0 and world.body_contact_force[0].max().item() == 0.0
 
 
 def test_periodic_terrain_wraps_but_reports_unwrapped_positions() -> None:

@@ -3,23 +3,33 @@
 Two loops over the same compiled, randomised models, batch and substeps, measured in the
 same run, in alternating blocks so that both see the same machine state:
 
-- ``raw``: the backend's plain batched stepping (``mujoco.rollout`` of every env for
-  ``substeps`` physics steps, state carried to the next call) and nothing else.
-Env-side torch math runs on one intra-op thread (``utils.threads``), as during rollouts.
-
 - ``full``: :meth:`World.step` with policy-like joint targets (physics substeps, ball drag,
   DR interval events, calibration offsets, instability checks, terrain wrapping) followed
   by reading out the state a task needs (base pose and velocities in world and body
-  frame, joints, ball, feet, contact forces, torques).
+  frame, joints, ball, feet, contact forces, torques). With ``--task``, ``full`` is instead
+  the whole dribbling-task step (:meth:`DribbleEnv.step`: the world step plus observations
+  with history, lag and noise, every reward term, guidance, Raibert targets, shaping,
+  terminations and auto-reset).
 
-With ``--task``, ``full`` is instead the whole dribbling-task step
-(:meth:`DribbleEnv.step`: the world step plus observations with history, lag and noise,
-every reward term, guidance, Raibert targets, shaping, terminations and auto-reset).
+- ``raw``: the backend's plain batched stepping (:meth:`Backend.step`: the controls written,
+  ``mujoco.rollout`` of every env for ``substeps`` physics steps) and nothing else. With
+  ``--raw replay`` (default) each raw block replays the physics calls of the full block
+  before it: every call starts from the state and controls that call started from (the
+  state is written untimed between the timed calls, and put back afterwards), so both loops
+  simulate the same states with the same controls and differ only by the work around the
+  physics (on the warp backend the solver's warm start is not part of the recorded state).
+  ``--raw held`` is the method before 2026-12-13: raw steps carry on from the current state
+  with the last controls held; it never resets the robots nor kicks the ball, so it
+  simulates other states than the measured loop (on the task's benchmark, physics 2-4 %
+  slower than on the task's own states: the earlier ratios were too high, docs/task.md).
+
+Env-side torch math runs on one intra-op thread (``utils.threads``), as during rollouts.
 
 ``ratio`` = full / raw env steps per second: the median over back-to-back block pairs.
 ``env_steps_per_s`` and ``raw_env_steps_per_s`` are the medians over blocks.
 ``full_step_ms`` splits into ``world_step_ms`` (inside ``World.step``) and
-``outside_world_step_ms`` (the task's own work, or the state read-out without ``--task``).
+``outside_world_step_ms`` (the task's own work, or the state read-out without ``--task``);
+the copies that record the full loop's physics calls for the replay are not counted.
 """
 
 from __future__ import annotations
@@ -32,6 +42,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from dexdribbler.sim.backend import Backend
 from dexdribbler.sim.cpu_backend import default_threads
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import World, WorldCfg
@@ -51,6 +62,8 @@ class BenchSimCfg:
         seed: seed of the world and the targets.
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
         task: measure the full dribbling-task step instead of the world step.
+        raw: what the raw loop simulates: ``replay`` the full loop's physics calls (same states
+            and controls), or ``held`` (carry on with the last controls; the earlier method).
         env_threads: torch threads of the env-side tensor work (1, as in training's rollouts).
         json: print one JSON object instead of a table.
     """
@@ -63,6 +76,7 @@ class BenchSimCfg:
     seed: int = 0
     blocks: int = 10
     task: bool = False
+    raw: Literal["replay", "held"] = "replay"
     env_threads: int = 1
     json: bool = False
 
@@ -96,6 +110,8 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         raise ValueError(f"--blocks must be >= 1, got {cfg.blocks}")
     if cfg.env_threads < 1:
         raise ValueError(f"--env-threads must be >= 1, got {cfg.env_threads}")
+    if cfg.raw not in ("replay", "held"):
+        raise ValueError(f"--raw must be 'replay' or 'held', got {cfg.raw!r}")
     threads = default_threads() if cfg.threads is None else cfg.threads
     world_cfg = WorldCfg(terrain=TerrainCfg(name=cfg.terrain))
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -120,6 +136,11 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     ]
     block_s = cfg.seconds / (2 * cfg.blocks)
     rates: dict[str, list[float]] = {"raw": [], "full": []}
+    backend = world.backend
+    recorder = _PhysicsRecorder(backend)
+    # a full block also ends after this many physics calls: the recorded states (about 0.5 kB
+    # per env and call) stay below about 130 MB at any batch size
+    max_calls = max(8, 262_144 // cfg.num_envs)
 
     def full_step(i: int) -> None:
         if cfg.task:
@@ -127,9 +148,6 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         else:
             world.step(targets[i % len(targets)])
             read_state(world)
-
-    def raw_step(i: int) -> None:
-        world.backend.raw_step(substeps)
 
     # split the full step: time inside World.step (physics + world bookkeeping) and the rest
     world_step, in_world = world.step, {"s": 0.0}
@@ -147,21 +165,22 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     with torch_threads(cfg.env_threads), torch.inference_mode():
         for i in range(3):  # warm-up: buffers, first contacts
             full_step(i)
-            raw_step(i)
+        recorder.calls.clear()
         in_world["s"] = 0.0
         for _ in range(cfg.blocks):
-            for name, fn in (("raw", raw_step), ("full", full_step)):
-                start = time.perf_counter()
-                n = 0
-                while time.perf_counter() - start < block_s:
-                    fn(n)
-                    n += 1
-                world.backend.synchronize()
-                elapsed = time.perf_counter() - start
-                rates[name].append(n * cfg.num_envs / elapsed)
-                if name == "full":
-                    full_time["s"] += elapsed
-                    full_time["steps"] += n
+            recorder.start()
+            start, n = time.perf_counter(), 0
+            while time.perf_counter() - start < block_s and len(recorder.calls) < max_calls:
+                full_step(n)
+                n += 1
+            backend.synchronize()
+            elapsed = time.perf_counter() - start - recorder.stop()
+            in_world["s"] -= recorder.copy_s
+            rates["full"].append(n * cfg.num_envs / elapsed)
+            full_time["s"] += elapsed
+            full_time["steps"] += n
+            raw_s = recorder.replay(substeps) if cfg.raw == "replay" else recorder.held(substeps, block_s)
+            rates["raw"].append(recorder.raw_steps * cfg.num_envs / raw_s)
     world.close()
     # each block pair ran back to back: the median of their ratios is robust to the
     # machine's own drift, which moves both loops of a pair alike
@@ -201,3 +220,64 @@ def main(cfg: BenchSimCfg) -> dict[str, object]:
             f"{result['raw_env_steps_per_s']:>12.0f} {result['ratio']:>6.3f}"
         )
     return result
+
+
+class _PhysicsRecorder:
+    """Records the state and controls before each physics call of the full loop and replays
+    them as raw steps (see module docstring)."""
+
+    def __init__(self, backend: Backend) -> None:
+        self.backend = backend
+        self.calls: list[tuple[torch.Tensor, ...]] = []
+        self.copy_s = 0.0
+        self.raw_steps = 0
+        self._recording = False
+        self._step = backend.step
+        backend.step = self._recording_step  # type: ignore[method-assign]
+
+    def _recording_step(self, ctrl: torch.Tensor, substeps: int) -> None:
+        if self._recording:
+            start = time.perf_counter()
+            b = self.backend
+            self.calls.append((b.qpos.clone(), b.qvel.clone(), b.sim_time.clone(), ctrl.clone()))
+            self.copy_s += time.perf_counter() - start
+        self._step(ctrl, substeps)
+
+    def start(self) -> None:
+        self.calls.clear()
+        self.copy_s, self._recording = 0.0, True
+
+    def stop(self) -> float:
+        """Stop recording; returns the seconds the recording copies took."""
+        self._recording = False
+        return self.copy_s
+
+    def replay(self, substeps: int) -> float:
+        """Every recorded call again from its own state; returns the timed seconds (physics
+        calls only). The state after the full block is put back afterwards."""
+        b = self.backend
+        ids = torch.arange(b.num_envs, device=b.device)
+        after = (b.qpos.clone(), b.qvel.clone(), b.sim_time.clone())
+        elapsed = 0.0
+        for qpos, qvel, sim_time, ctrl in self.calls:
+            b.set_state(ids, qpos, qvel, sim_time)
+            b.synchronize()
+            start = time.perf_counter()
+            self._step(ctrl, substeps)
+            b.synchronize()
+            elapsed += time.perf_counter() - start
+        b.set_state(ids, *after)
+        self.raw_steps = len(self.calls)
+        return elapsed
+
+    def held(self, substeps: int, seconds: float) -> float:
+        """Raw steps for ``seconds`` from the current state with the last controls (the earlier
+        method; the state carries on into the next full block); returns the seconds."""
+        ctrl = self.calls[-1][3]
+        start, n = time.perf_counter(), 0
+        while time.perf_counter() - start < seconds:
+            self._step(ctrl, substeps)
+            n += 1
+        self.backend.synchronize()
+        self.raw_steps = n
+        return time.perf_counter() - start

@@ -23,6 +23,8 @@ from typing import Literal
 
 import torch
 
+from dexdribbler.utils.vectors import planar_norm
+
 
 @dataclass(frozen=True)
 class GuidanceCfg:
@@ -110,4 +112,4 @@ def reference_velocity(
 
 def saturate(vec_w: torch.Tensor, max_norm: float) -> torch.Tensor:
     """v min(1, max_norm / |v|): the vector's direction, its length at most ``max_norm``, (N, 2)."""
-    return vec_w * (max_norm / vec_w.norm(dim=-1, keepdim=True).clamp_min(1e-9)).clamp_max(1.0)
+    return vec_w * (max_norm / planar_norm(vec_w, keepdim=True).clamp_min(1e-9)).clamp_max(1.0)

@@ -21,6 +21,8 @@ from typing import Literal
 
 import torch
 
+from dexdribbler.utils.vectors import planar_norm
+
 
 @dataclass(frozen=True)
 class ShapingCfg:
@@ -56,7 +58,7 @@ def feet_error(
     foot_xy_yaw: torch.Tensor, target_xy_yaw: torch.Tensor, near: torch.Tensor, squared: bool
 ) -> torch.Tensor:
     """sum_i (1 - near_i) e_i with e_i = |dp_i| (paper) or |dp_i|^2 (released), (N,)."""
-    dist = (foot_xy_yaw - target_xy_yaw).norm(dim=-1)
+    dist = planar_norm(foot_xy_yaw - target_xy_yaw)
     error = dist.square() if squared else dist
     return (error * (~near)).sum(dim=-1)
 

@@ -82,10 +82,6 @@ class Backend(ABC):
     def step(self, ctrl: torch.Tensor, substeps: int) -> None:
         """Advance every env by ``substeps`` physics steps holding ``ctrl`` (num_envs, nu)."""
 
-    @abstractmethod
-    def raw_step(self, substeps: int) -> None:
-        """Plain batched stepping with the last controls and nothing else (benchmarks)."""
-
     @property
     def invalid(self) -> torch.Tensor | None:
         """(num_envs,) bool of envs the engine itself flagged in the last step (e.g. buffer

@@ -163,15 +163,5 @@ class CpuBackend(Backend):
         self._rollout()
         np.copyto(self._state, self._out_state[:, -1])
 
-    def raw_step(self, substeps: int) -> None:
-        """Plain batched MuJoCo stepping of the same models and batch, for benchmarks.
-
-        The rollout call of :meth:`step` with the last controls, the final state carried
-        to the next call, and nothing else: no control conversion, no checks.
-        """
-        self._buffers(substeps)
-        self._rollout()
-        np.copyto(self._state, self._out_state[:, -1])
-
     def close(self) -> None:
         self._pool.close()

@@ -257,18 +257,26 @@ class DomainRandomizer:
         return magnitude[0] * self._scale, magnitude[1] * self._scale
 
     def sample(self, env_ids: np.ndarray, names: tuple[str, ...] | None = None) -> None:
-        """Resample ``names`` (default: all) for ``env_ids``."""
+        """Resample ``names`` (default: all) for ``env_ids``.
+
+        One uniform draw serves every parameter, split in field order: the same values as one
+        ``uniform(low, high)`` draw per field (numpy forms both as low + (high - low) u)."""
         self.version += 1
         self.row_version[env_ids] = self.version
-        for f in fields(self.params):
-            if names is not None and f.name not in names:
-                continue
-            array = getattr(self.params, f.name)
-            if self.cfg.enabled:
-                low, high = self.sampling_range(f.name)
-                array[env_ids] = self.rng.uniform(low, high, size=(len(env_ids), array.shape[1]))
-            else:
-                array[env_ids] = self.nominal(f.name)
+        n = len(env_ids)
+        chosen = [(f.name, getattr(self.params, f.name)) for f in fields(self.params)]
+        chosen = [(name, array) for name, array in chosen if names is None or name in names]
+        if not self.cfg.enabled:
+            for name, array in chosen:
+                array[env_ids] = self.nominal(name)
+            return
+        u = self.rng.random(n * sum(array.shape[1] for _, array in chosen))
+        start = 0
+        for name, array in chosen:
+            width = array.shape[1]
+            low, high = self.sampling_range(name)
+            array[env_ids] = low + (high - low) * u[start : start + n * width].reshape(n, width)
+            start += n * width
 
     def _motor_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
         p = self.params
@@ -294,14 +302,17 @@ class DomainRandomizer:
         mass = p.ball_mass_kg[env_ids, 0]
         inertia = inertia_ratio(self.ball) * mass * self.ball.radius_m**2
         tc, e_max = cfg.restitution_timeconst_s, cfg.max_restitution
+        # feet and ball in one solref computation: (n, feet + 1, 2)
+        restitution = np.concatenate([p.foot_restitution[env_ids], p.ball_restitution[env_ids]], axis=1)
+        solref = restitution_solref(restitution, tc, e_max)
         updates = [
             ("body_mass", base, model.body_mass[base] + p.payload_kg[env_ids, 0]),
             ("body_ipos", base, model.body_ipos[base] + p.com_displacement_m[env_ids]),
             ("geom_friction", (idx.foot_geom_ids, 0), p.foot_friction[env_ids]),
-            ("geom_solref", idx.foot_geom_ids, restitution_solref(p.foot_restitution[env_ids], tc, e_max)),
+            ("geom_solref", idx.foot_geom_ids, solref[:, :-1]),
             ("body_mass", ball_id, mass),
             ("body_inertia", ball_id, np.repeat(inertia[:, None], 3, axis=1)),
-            ("geom_solref", ball_geom, restitution_solref(p.ball_restitution[env_ids, 0], tc, e_max)),
+            ("geom_solref", ball_geom, solref[:, -1]),
             *self._motor_updates(env_ids),
             *self._drag_updates(env_ids),
         ]

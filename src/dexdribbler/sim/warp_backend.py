@@ -267,10 +267,6 @@ class WarpBackend(Backend):
         self._ctrl.copy_(ctrl.detach().to(self.device, torch.float32))
         self._advance()
 
-    def raw_step(self, substeps: int) -> None:
-        self._buffers(substeps)
-        self._advance()
-
     def synchronize(self) -> None:
         wp.synchronize_device(self.wp_device)
         if self.device.type == "cuda":

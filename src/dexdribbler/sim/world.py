@@ -22,6 +22,7 @@ from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer
 from dexdribbler.sim.robots import RobotSpec, get_robot
 from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
 from dexdribbler.sim.terrains import Terrain, TerrainCfg, make_terrain
+from dexdribbler.utils.vectors import vector_norms
 
 
 @dataclass(frozen=True)
@@ -64,14 +65,6 @@ def quat_rotate_inverse(quat_wxyz: torch.Tensor, vec_w: torch.Tensor) -> torch.T
     w, xyz = quat_wxyz[..., :1], quat_wxyz[..., 1:]
     t = 2.0 * torch.cross(xyz, vec_w, dim=-1)
     return vec_w - w * t + torch.cross(xyz, t, dim=-1)
-
-
-def max_contact_force(contact_xyz: torch.Tensor) -> torch.Tensor:
-    """(N, substeps, 3 B) contact forces (x, y, z of each body) -> (N, B): max over the
-    substeps of |F|. The squares are summed by three strided adds (a reduction over a last
-    dimension of 3 is several times slower on the CPU)."""
-    sq = contact_xyz.square()
-    return (sq[..., 0::3] + sq[..., 1::3] + sq[..., 2::3]).amax(dim=1).sqrt()
 
 
 def yaw_from_quat(quat_wxyz: torch.Tensor) -> torch.Tensor:
@@ -180,9 +173,14 @@ class World:
         return self.backend.sensordata[:, -1, self.index.reference_vel]
 
     @property
+    def terrain_is_flat(self) -> bool:
+        """The ground is the plane z = 0 everywhere (no height field, no periodic shape)."""
+        return self.terrain.period_m is None and self.terrain.name != "gravel"
+
+    @property
     def ground_height_at_base(self) -> torch.Tensor:
         """(N,) terrain height under the base (m)."""
-        if self.terrain.period_m is None and self.terrain.name != "gravel":
+        if self.terrain_is_flat:
             return torch.zeros(self.num_envs, dtype=torch.float64, device=self.device)
         xy = _host(self.backend.qpos)[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
         heights = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
@@ -195,8 +193,10 @@ class World:
 
     @property
     def body_contact_force(self) -> torch.Tensor:
-        """(N, contact bodies) largest contact force magnitude over the last step's substeps."""
-        return max_contact_force(self.backend.sensordata[:, :, self.index.body_contact])
+        """(N, contact bodies) contact force magnitude at the end of the last step: contacts are
+        read once per control step, after its last substep, as the released code reads Isaac
+        Gym's net contact forces."""
+        return vector_norms(self.backend.sensordata[:, -1, self.index.body_contact])
 
     @property
     def joint_torque(self) -> torch.Tensor:
@@ -288,10 +288,8 @@ class World:
         Returns the ids of envs that were unstable and have been reset.
         """
         self._interval_events()
-        calibration = torch.from_numpy(self.randomizer.params.joint_calibration_rad).to(self.device)
-        targets = joint_targets_rad.to(self.device, torch.float64) + calibration
         expected_time = self.backend.sim_time + self.cfg.physics.substeps * self.cfg.physics.timestep_s
-        self.backend.step(targets, self.cfg.physics.substeps)
+        self.backend.step(self.actuator_targets(joint_targets_rad), self.cfg.physics.substeps)
         self.step_count += 1
         bad = self._unstable(expected_time)
         if len(bad):
@@ -301,6 +299,12 @@ class World:
         if self.terrain.period_m:
             self._wrap(self.terrain.period_m)
         return bad
+
+    def actuator_targets(self, joint_targets_rad: torch.Tensor) -> torch.Tensor:
+        """The backend's controls (N, joints) for joint targets: q* + the env's calibration offset
+        (released code), float64 on the backend's device."""
+        calibration = torch.from_numpy(self.randomizer.params.joint_calibration_rad).to(self.device)
+        return joint_targets_rad.to(self.device, torch.float64) + calibration
 
     def _unstable(self, expected_time: torch.Tensor) -> np.ndarray:
         b = self.backend
@@ -365,13 +369,20 @@ class World:
             return
         qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
         b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
+        # an event kind without envs this step draws nothing (a draw of size 0 leaves the RNG as it is)
         rows = push[ids]
-        qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.robot_push_velocity_mps))
+        if rows.any():
+            push_mps = dr.event_magnitude(cfg.robot_push_velocity_mps)
+            qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), push_mps)
         rows = teleport[ids]
-        qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_teleport_m))
-        qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self._ball_rest_height(qpos[rows, c : c + 2]))
+        if rows.any():
+            qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_teleport_m))
+            qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self._ball_rest_height(qpos[rows, c : c + 2]))
         rows = kick[ids]
-        qvel[rows, v : v + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_perturb_velocity_mps))
+        if rows.any():
+            qvel[rows, v : v + 2] += _random_planar(
+                self.rng, rows.sum(), dr.event_magnitude(cfg.ball_perturb_velocity_mps)
+            )
         self._modify_state(ids, qpos, qvel)
 
     def close(self) -> None:

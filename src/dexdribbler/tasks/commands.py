@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import torch
 
+from dexdribbler.utils.vectors import planar_norm
+
 
 @dataclass(frozen=True)
 class CommandCfg:
@@ -76,5 +78,5 @@ def sample_commands(n: int, cfg: CommandCfg, generator: torch.Generator) -> torc
     """(n, 2) commands: U[low, high]^2, zeroed below ``zero_below_mps``."""
     low, high = cfg.vel_range_mps
     command = low + (high - low) * torch.rand(n, 2, generator=generator)
-    slow = command.norm(dim=-1, keepdim=True) < cfg.zero_below_mps
+    slow = planar_norm(command, keepdim=True) < cfg.zero_below_mps
     return torch.where(slow, torch.zeros_like(command), command)

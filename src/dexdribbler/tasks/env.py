@@ -29,8 +29,15 @@ from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.gait import advance_gait_index, clock_inputs, desired_contact_states, foot_indices
 from dexdribbler.tasks.history import ObservationHistory
 from dexdribbler.tasks.layout import critic_terms, estimator_terms
-from dexdribbler.tasks.observations import POLICY_TERMS, ball_pos_in_body, predicted_ball_positions, scale_vector
+from dexdribbler.tasks.observations import (
+    POLICY_TERMS,
+    ball_pos_in_body,
+    predict_with_gains,
+    prediction_gains,
+    scale_vector,
+)
 from dexdribbler.tasks.state import Snapshot, read_snapshot, rotate_yaw, rotate_yaw_inverse
+from dexdribbler.utils.vectors import planar_norm
 
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
 
@@ -72,10 +79,12 @@ class DribbleEnv(VecEnv):
         hips = torch.tensor([n in self.robot.abduction_joints for n in self.robot.joint_names], device=dev)
         self.action_scale = cfg.actions.scale * torch.where(hips, cfg.actions.hip_factor, 1.0)
         self.foot_signs = self._foot_signs().to(dev)
-        self.penalty_idx = torch.as_tensor(self.world.index.penalty_contact_idx, device=dev)
-        self.termination_idx = torch.as_tensor(self.world.index.termination_contact_idx, device=dev)
+        # contact columns as slices where they are evenly spaced (a view, not a gather, per step)
+        self.penalty_idx = _columns(self.world.index.penalty_contact_idx, dev)
+        self.termination_idx = _columns(self.world.index.termination_contact_idx, dev)
         self.obs_scale = scale_vector(POLICY_TERMS, "scale", dev)
         self.obs_noise = scale_vector(POLICY_TERMS, "noise", dev) * cfg.observations.noise_level
+        self._obs_noise_span = 2.0 * self.obs_noise  # uniform noise in [-n, n] = u 2n - n
         self.step_obs_dim = self.obs_scale.numel()
         n = num_envs
         z = lambda *shape: torch.zeros(*shape, device=dev)  # noqa: E731
@@ -93,6 +102,7 @@ class DribbleEnv(VecEnv):
         self.ball_observed_b = z(n, 3)
         self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
+        self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
         self._term_names: list[str] | None = None
         self._tracking_term = 0  # column of dribbling_ball_vel among the stacked terms
         self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
@@ -101,6 +111,7 @@ class DribbleEnv(VecEnv):
         self._latest: dict[str, torch.Tensor] = {}
         self._dr_cache_version = -1
         self._dr_cache = torch.zeros(0)
+        self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
         self.reset_all()
 
     # ------------------------------------------------------------------ setup helpers
@@ -133,15 +144,17 @@ class DribbleEnv(VecEnv):
         cfg = self.cfg
         actions = actions.to(self.device, torch.float32).clamp(-cfg.actions.clip, cfg.actions.clip)
         applied = self.last_action if cfg.observations.action_lag_steps else actions
-        target = (self.default_joint_pos + self.action_scale * applied).clamp(self.joint_low, self.joint_high)
+        target = self.joint_targets(applied)
         unstable_np = self.world.step(target.to(self.world.device, torch.float64))
         self.episode_length_buf += 1
         s = read_snapshot(self.world, self.device)
         self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
         feet_idx = foot_indices(self.gait_index, cfg.gait)
         reward, _, guidance = self._reward(s, actions, target, feet_idx)
-        unstable = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
+        unstable = self._none_unstable
+        if len(unstable_np):
+            unstable = torch.zeros_like(unstable)
+            unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
         causes = {
             "illegal_contact": T.illegal_contact(
                 s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
@@ -154,9 +167,10 @@ class DribbleEnv(VecEnv):
         time_out = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
         causes["time_out"] = time_out
         dones = failed | time_out
-        self.last_last_action.copy_(self.last_action)
+        # the last step's buffers become the step before's: swapped, then overwritten
+        self.last_last_action, self.last_action = self.last_action, self.last_last_action
         self.last_action.copy_(actions)
-        self.last_last_target.copy_(self.last_target)
+        self.last_last_target, self.last_target = self.last_target, self.last_last_target
         self.last_target.copy_(target)
         self.last_joint_vel.copy_(s.joint_vel)
         # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
@@ -169,13 +183,13 @@ class DribbleEnv(VecEnv):
             ids = resample.nonzero().squeeze(-1)
             self.command_w[ids] = sample_commands(len(ids), cfg.commands, self.generator).to(self.device)
         log = {
-            "Metrics/ball_vel_error_mps": (self.command_w - s.ball_vel_w[:, :2]).norm(dim=-1).mean(),
+            "Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean(),
             # the task reward over every env step (per s), and what a ball at rest would earn
             "Metrics/ball_vel_tracking_per_s": tracking,
             "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
             "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
             "Metrics/shaping_factor": guidance["factor"].mean(),
-            "Metrics/unstable_resets_total": torch.tensor(float(self.world.unstable_resets)),
+            "Metrics/unstable_resets_total": float(self.world.unstable_resets),
         }
         reset_ids = dones.nonzero().squeeze(-1)
         if len(reset_ids):
@@ -185,9 +199,14 @@ class DribbleEnv(VecEnv):
             self._start_episodes(reset_ids)
             s.update_rows(reset_ids, read_snapshot(self.world, self.device, reset_ids))
             self._reset_buffers(reset_ids, s)
-        obs = self._observations(s, add_to_history=True)
+        obs = self._observations(s, add_to_history=True, feet_idx=feet_idx)
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
+
+    def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
+        """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
+        actions already clipped to +-``actions.clip``."""
+        return (self.default_joint_pos + self.action_scale * clipped_actions).clamp(self.joint_low, self.joint_high)
 
     # ------------------------------------------------------------------ rewards and guidance
     def _reward(
@@ -252,7 +271,7 @@ class DribbleEnv(VecEnv):
             cfg.gait.duration,
             cfg.raibert,
         )
-        vel_error = (s.base_lin_vel_w[:, :2] - v_ref_w).norm(dim=-1)
+        vel_error = planar_norm(s.base_lin_vel_w[:, :2] - v_ref_w)
         shaped, foot_error = shape(
             cfg.shaping,
             reward,
@@ -286,9 +305,10 @@ class DribbleEnv(VecEnv):
         lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
         self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
 
-    def _step_observation(self, s: Snapshot) -> torch.Tensor:
-        """The 49-value step observation (unscaled order of POLICY_TERMS), scaled."""
-        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait))
+    def _step_observation(self, s: Snapshot, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
+        """The 49-value step observation (unscaled order of POLICY_TERMS), scaled; ``feet_idx``:
+        the feet's gait indices of this step when the caller has them."""
+        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
         raw = torch.cat(
             [
                 s.projected_gravity_b,
@@ -305,18 +325,20 @@ class DribbleEnv(VecEnv):
         return raw * self.obs_scale
 
     def _dr_params(self) -> torch.Tensor:
-        """(N, 51) DR parameters, normalised (the drag physical); cached, and only the rows whose
-        parameters changed since the last call are recomputed."""
+        """(N, 51) DR parameters, normalised (the drag, last, physical); cached with the ball
+        prediction gains of the drag, and only the rows whose parameters changed since the last
+        call are recomputed."""
         dr = self.world.randomizer
         if self._dr_cache_version < 0:
             array = dr.params.privileged(dr.cfg, dr.drag_range)
             self._dr_cache = torch.from_numpy(array).to(self.device, torch.float32)
+            self._prediction_gains = prediction_gains(self._dr_cache[:, -1], self.dt_s)
         elif self._dr_cache_version != dr.version:
             rows = np.flatnonzero(dr.row_version > self._dr_cache_version)
-            array = dr.params.privileged(dr.cfg, dr.drag_range, rows)
-            self._dr_cache[torch.from_numpy(rows).to(self.device)] = torch.from_numpy(array).to(
-                self.device, torch.float32
-            )
+            changed = torch.from_numpy(dr.params.privileged(dr.cfg, dr.drag_range, rows)).to(self.device, torch.float32)
+            rows_t = torch.from_numpy(rows).to(self.device)
+            self._dr_cache[rows_t] = changed
+            self._prediction_gains[rows_t] = prediction_gains(changed[:, -1], self.dt_s)
         self._dr_cache_version = dr.version
         return self._dr_cache
 
@@ -338,15 +360,15 @@ class DribbleEnv(VecEnv):
         body = [s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], s.ball_pos_b, s.ball_vel_b]
         if self.cfg.observations.estimator_targets == "reduced":
             return torch.cat(body, dim=-1)
-        drag = params[:, -1]
-        predicted = predicted_ball_positions(s.ball_pos_b, s.ball_vel_b, drag, self.dt_s)
+        predicted = predict_with_gains(s.ball_pos_b, s.ball_vel_b, self._prediction_gains)  # gains of params' drag
         return torch.cat([params, *body, predicted], dim=-1)
 
-    def _observations(self, s: Snapshot, add_to_history: bool) -> TensorDict:
+    def _observations(self, s: Snapshot, add_to_history: bool, feet_idx: torch.Tensor | None = None) -> TensorDict:
         clip = self.cfg.observations.clip
-        clean = self._step_observation(s)
-        noise = (2.0 * torch.rand(clean.shape, generator=self.generator).to(self.device) - 1.0) * self.obs_noise
-        noisy = (clean + noise).clamp(-clip, clip)
+        clean = self._step_observation(s, feet_idx)
+        # uniform noise in [-n, n] per value: clean + (2 u - 1) n = (clean - n) + u 2n
+        uniform = torch.rand(clean.shape, generator=self.generator).to(self.device)
+        noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
         if add_to_history:
             self.observation_history.push(noisy)
         self.observation_history.fill(noisy, self.episode_length_buf == 0)
@@ -379,7 +401,7 @@ class DribbleEnv(VecEnv):
         distance = low + (high - low) * torch.rand(m, generator=self.generator)
         kick_ids = ids.cpu()[chosen]
         command_w = self.command_w[kick_ids.to(self.device)].cpu()
-        speed = kick.ball_speed_fraction * command_w.norm(dim=-1)
+        speed = kick.ball_speed_fraction * planar_norm(command_w)
         yaw = kickoff_yaw(command_w, noise)
         self.world.place_ball_ahead(
             kick_ids.numpy(), distance.double().numpy(), speed.double().numpy(), yaw.double().numpy()
@@ -455,3 +477,14 @@ class DribbleEnv(VecEnv):
 
     def close(self) -> None:
         self.world.close()
+
+
+def _columns(index: np.ndarray, device: torch.device) -> slice | torch.Tensor:
+    """Column selector of ``index``: a slice when the columns are evenly spaced and ascending
+    (indexing returns a view), otherwise an index tensor (a gather)."""
+    index = np.asarray(index, dtype=np.int64)
+    steps = np.diff(index)
+    if len(index) and (len(index) == 1 or (steps[0] > 0 and np.all(steps == steps[0]))):
+        step = int(steps[0]) if len(index) > 1 else 1
+        return slice(int(index[0]), int(index[-1]) + 1, step)
+    return torch.as_tensor(index, device=device)

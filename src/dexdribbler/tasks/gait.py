@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import torch
 
@@ -44,7 +45,7 @@ def foot_indices(gait_index: torch.Tensor, cfg: GaitCfg) -> torch.Tensor:
     The stance part [0, duration) and the swing part are each stretched to half a cycle.
     """
     g = gait_index[:, None]
-    offsets = torch.tensor([0.0, cfg.phase, cfg.phase, 0.0], dtype=g.dtype, device=g.device)
+    offsets = _constant((0.0, cfg.phase, cfg.phase, 0.0), g.dtype, g.device)
     idx = torch.remainder(g + offsets, 1.0)
     stance = idx < cfg.duration
     return torch.where(stance, idx * (0.5 / cfg.duration), 0.5 + (idx - cfg.duration) * (0.5 / (1.0 - cfg.duration)))
@@ -60,6 +61,12 @@ def desired_contact_states(indices: torch.Tensor, kappa: float) -> torch.Tensor:
 
     f = torch.remainder(indices, 1.0)
     # Phi(f - s) for the four shifts s = 0, 0.5, 1, 1.5 in one batch: Phi(x) = (1 + erf(x / (kappa sqrt 2))) / 2
-    shifts = torch.tensor([0.0, 0.5, 1.0, 1.5], dtype=f.dtype, device=f.device).view(4, *([1] * f.dim()))
+    shifts = _constant((0.0, 0.5, 1.0, 1.5), f.dtype, f.device).view(4, *([1] * f.dim()))
     cdf = 0.5 * (1.0 + torch.erf((f - shifts) / (kappa * math.sqrt(2.0))))
     return cdf[0] * (1.0 - cdf[1]) + cdf[2] * (1.0 - cdf[3])
+
+
+@lru_cache(maxsize=64)
+def _constant(values: tuple[float, ...], dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """A small constant tensor, made once per values, dtype and device (read only)."""
+    return torch.tensor(values, dtype=dtype, device=device)

@@ -31,7 +31,8 @@ class ObservationHistory:
         if length < 1:
             raise ValueError(f"history length must be >= 1, got {length}")
         self.length = length
-        self._buffers = tuple(torch.zeros(num_envs, 2 * length, step_dim, device=device) for _ in range(2))
+        # the two buffers are one tensor (2, N, 2H, D): a push writes both in one operation
+        self._buffers = torch.zeros(2, num_envs, 2 * length, step_dim, device=device)
         # rows of each buffer that are behind the other one (filled there, not here)
         self._stale = tuple(torch.zeros(num_envs, dtype=torch.bool, device=device) for _ in range(2))
         self._active = 0
@@ -48,16 +49,15 @@ class ObservationHistory:
 
     def flat(self) -> torch.Tensor:
         """(N, H D): the window as the policy observation (a view, no copy)."""
-        return self.window.reshape(self._buffers[0].shape[0], -1)
+        return self.window.reshape(self._buffers.shape[1], -1)
 
     def push(self, step_obs: torch.Tensor) -> None:
         """Append one step (N, D), dropping the oldest, without touching the previous window."""
-        start = self._start + 1
-        wrap = start + self.length > self._buffers[0].shape[1]
-        for buffer in self._buffers:
-            if wrap:
-                buffer[:, : self.length - 1] = buffer[:, start : start + self.length - 1]
-            buffer[:, (0 if wrap else start) + self.length - 1] = step_obs
+        start, buffers = self._start + 1, self._buffers
+        wrap = start + self.length > buffers.shape[2]
+        if wrap:
+            buffers[:, :, : self.length - 1] = buffers[:, :, start : start + self.length - 1]
+        buffers[:, :, (0 if wrap else start) + self.length - 1] = step_obs
         self._start = 0 if wrap else start
 
     def fill(self, step_obs: torch.Tensor, fresh: torch.Tensor) -> None:

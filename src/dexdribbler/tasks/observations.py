@@ -71,21 +71,28 @@ def ball_pos_in_body(ball_rel_b: torch.Tensor) -> torch.Tensor:
     return torch.cat([ball_rel_b[:, :2], torch.zeros_like(ball_rel_b[:, 2:])], dim=-1)
 
 
+def prediction_gains(drag: torch.Tensor, dt_s: float, steps: int = 2) -> torch.Tensor:
+    """g_k = (1 - exp(-C_D k dt)) / C_D for k = 1..steps, (N, steps): the distance a ball at unit
+    speed covers in k control steps under a = -C_D v (paper Eq. 1); it tends to k dt as C_D -> 0.
+    Depends on the drag alone, so the env keeps it with the DR parameters."""
+    horizon = dt_s * torch.arange(1, steps + 1, dtype=drag.dtype, device=drag.device)
+    c = drag[:, None]
+    small = c.abs() < 1e-6
+    return torch.where(small, horizon.expand(c.shape[0], -1), -torch.expm1(-c * horizon) / torch.where(small, 1.0, c))
+
+
+def predict_with_gains(ball_pos_b: torch.Tensor, ball_vel_b: torch.Tensor, gains: torch.Tensor) -> torch.Tensor:
+    """p(t + k dt) = p + v g_k for the gains (N, steps) of :func:`prediction_gains`, (N, 3 steps)."""
+    predicted = ball_pos_b[:, None] + ball_vel_b[:, None] * gains[..., None]
+    return predicted.reshape(ball_pos_b.shape[0], -1)
+
+
 def predicted_ball_positions(
     ball_pos_b: torch.Tensor, ball_vel_b: torch.Tensor, drag: torch.Tensor, dt_s: float, steps: int = 2
 ) -> torch.Tensor:
-    """Ball positions k = 1..steps control steps ahead under a = -C_D v (paper Eq. 1), (N, 3 steps).
-
-    p(t + k dt) = p + v (1 - exp(-C_D k dt)) / C_D, which tends to p + v k dt as C_D -> 0.
-    """
-    out = []
-    for k in range(1, steps + 1):
-        horizon = k * dt_s
-        c = drag[:, None]
-        small = c.abs() < 1e-6
-        gain = torch.where(small, torch.full_like(c, horizon), -torch.expm1(-c * horizon) / torch.where(small, 1.0, c))
-        out.append(ball_pos_b + ball_vel_b * gain)
-    return torch.cat(out, dim=-1)
+    """Ball positions k = 1..steps control steps ahead under a = -C_D v (paper Eq. 1), (N, 3 steps):
+    p(t + k dt) = p + v (1 - exp(-C_D k dt)) / C_D, which tends to p + v k dt as C_D -> 0."""
+    return predict_with_gains(ball_pos_b, ball_vel_b, prediction_gains(drag, dt_s, steps))
 
 
 def wrap_to_pi(angle: torch.Tensor) -> torch.Tensor:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from dexdribbler.tasks.observations import wrap_to_pi
+from dexdribbler.utils.vectors import planar_norm
 
 
 @dataclass(frozen=True)
@@ -91,8 +92,8 @@ def dribbling_robot_ball_vel(
 ) -> torch.Tensor:
     """exp(-max(0, |c| - d . v_shoulder)^2): the FR shoulder approaches the ball at >= |c|."""
     offset = ball_pos_b[:, :2] - shoulder_pos_b[:, :2]
-    direction = offset / offset.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-    shortfall = command_w.norm(dim=-1) - (direction * shoulder_vel_b[:, :2]).sum(dim=-1)
+    direction = offset / planar_norm(offset, keepdim=True).clamp_min(1e-6)
+    shortfall = planar_norm(command_w) - (direction * shoulder_vel_b[:, :2]).sum(dim=-1)
     return torch.exp(-shortfall.clamp_min(0.0).square())
 
 
@@ -112,10 +113,10 @@ def dribbling_robot_ball_yaw(
     """exp(-2 (e_cmd + e_body)): the robot-ball direction agrees with the command direction
     (e_cmd = |u_c| - d . u_c) and with the body heading (e_body = 1 - d . u_yaw)."""
     offset = ball_pos_w[:, :2] - base_pos_w[:, :2]
-    direction = offset / offset.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-    speed = command_w.norm(dim=-1, keepdim=True)
+    direction = offset / planar_norm(offset, keepdim=True).clamp_min(1e-6)
+    speed = planar_norm(command_w, keepdim=True)
     unit_command = command_w / speed.clamp_min(1e-6)
-    cmd_error = unit_command.norm(dim=-1) - (direction * unit_command).sum(dim=-1)
+    cmd_error = planar_norm(unit_command) - (direction * unit_command).sum(dim=-1)
     heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)
     body_error = 1.0 - (direction * heading).sum(dim=-1)
     return torch.exp(-2.0 * (cmd_error + body_error))
@@ -123,7 +124,7 @@ def dribbling_robot_ball_yaw(
 
 def dribbling_ball_vel_norm(command_w: torch.Tensor, ball_vel_w: torch.Tensor) -> torch.Tensor:
     """exp(-2 (|c| - |v_ball|)^2)."""
-    return torch.exp(-2.0 * (command_w.norm(dim=-1) - ball_vel_w[:, :2].norm(dim=-1)).square())
+    return torch.exp(-2.0 * (planar_norm(command_w) - planar_norm(ball_vel_w)).square())
 
 
 def dribbling_ball_vel_angle(command_w: torch.Tensor, ball_vel_w: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from dexdribbler.sim.world import World, max_contact_force, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.sim.world import World, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.utils.vectors import vector_norms
 
 
 @dataclass
@@ -37,7 +38,7 @@ class Snapshot:
     foot_force: torch.Tensor  # (N, F) contact force magnitude
     reference_pos_b: torch.Tensor  # (N, 3) ball reference body origin, relative to the base
     reference_vel_b: torch.Tensor  # (N, 3)
-    body_contact_force: torch.Tensor  # (N, contact bodies) max over the step's substeps
+    body_contact_force: torch.Tensor  # (N, contact bodies) |F| at the end of the step (World.body_contact_force)
 
     def update_rows(self, ids: torch.Tensor, rows: Snapshot) -> None:
         """Replace the rows ``ids`` of every field by ``rows`` (a snapshot of those envs)."""
@@ -45,20 +46,24 @@ class Snapshot:
             getattr(self, f.name)[ids] = getattr(rows, f.name)
 
 
+def rotate_xy(angle: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
+    """xy vectors (N, ..., 2) turned by ``angle`` (N,) or (N, 1, ...) rad: x' + i y' = e^(i angle) (x + i y),
+    one complex product (fewer operations than the cos/sin form on the CPU)."""
+    turn = torch.polar(torch.ones_like(angle), angle)
+    turn = turn.reshape(*turn.shape, *([1] * (vec_xy.dim() - 1 - turn.dim())))
+    if not vec_xy.is_contiguous() or vec_xy.storage_offset() % 2:  # a complex view needs aligned pairs
+        vec_xy = vec_xy.clone(memory_format=torch.contiguous_format)
+    return torch.view_as_real(torch.view_as_complex(vec_xy) * turn)
+
+
 def rotate_yaw_inverse(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
-    """World xy vectors into the yaw frame; vec_xy (N, ..., 2), yaw (N,)."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    while c.dim() < vec_xy.dim() - 1:
-        c, s = c[..., None], s[..., None]
-    x, y = vec_xy[..., 0], vec_xy[..., 1]
-    return torch.stack([c * x + s * y, -s * x + c * y], dim=-1)
+    """World xy vectors into the yaw frame, R(-yaw) v; vec_xy (N, ..., 2), yaw (N,)."""
+    return rotate_xy(-yaw, vec_xy)
 
 
 def rotate_yaw(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
-    """Yaw-frame xy vectors (N, 2) into the world frame."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    x, y = vec_xy[..., 0], vec_xy[..., 1]
-    return torch.stack([c * x - s * y, s * x + c * y], dim=-1)
+    """Yaw-frame xy vectors (N, ..., 2) into the world frame, R(yaw) v."""
+    return rotate_xy(yaw, vec_xy)
 
 
 def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:
@@ -72,7 +77,6 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
     qpos = backend.qpos[rows].to(device=device, dtype=torch.float32)
     qvel = backend.qvel[rows].to(device=device, dtype=torch.float32)
     sensors = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
-    body_force = max_contact_force(backend.sensordata[rows][:, :, idx.body_contact])
     n = qpos.shape[0]
     offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
     offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
@@ -103,14 +107,14 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
     # v_b = R^T v_w for all six vectors in one quaternion rotation (faster than bmm on CPU)
     body = quat_rotate_inverse(quat[:, None, :].expand(-1, world_vectors.shape[1], -1), world_vectors)
     yaw = yaw_from_quat(quat)
-    ground = world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
+    ground = None if world.terrain_is_flat else world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
     return Snapshot(
         base_pos_w=base_pos,
         base_quat_w=quat,
         base_lin_vel_w=base_vel,
         base_lin_vel_b=body[:, 0],
         base_ang_vel_b=qvel[:, idx.base_qvel][:, 3:6],
-        base_height=base_pos[:, 2] - ground,
+        base_height=base_pos[:, 2].clone() if ground is None else base_pos[:, 2] - ground,
         yaw=yaw,
         projected_gravity_b=body[:, 1],
         joint_pos=qpos[:, idx.joint_qpos],
@@ -122,9 +126,9 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
         ball_vel_b=body[:, 3],
         foot_pos_w=foot_pos,
         foot_xy_yaw=rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),
-        foot_speed=sensors[:, idx.foot_vel].reshape(n, -1, 3).norm(dim=-1),
-        foot_force=sensors[:, idx.foot_force].reshape(n, -1, 3).norm(dim=-1),
+        foot_speed=vector_norms(sensors[:, idx.foot_vel]),
+        foot_force=vector_norms(sensors[:, idx.foot_force]),
         reference_pos_b=body[:, 4],
         reference_vel_b=body[:, 5],
-        body_contact_force=body_force.to(device=device, dtype=torch.float32),
+        body_contact_force=vector_norms(sensors[:, idx.body_contact]),
     )

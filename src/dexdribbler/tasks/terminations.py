@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import torch
 
+from dexdribbler.utils.vectors import planar_norm
+
 
 @dataclass(frozen=True)
 class TerminationCfg:
@@ -32,7 +34,7 @@ def illegal_contact(contact_force: torch.Tensor, threshold_n: float) -> torch.Te
 
 
 def ball_too_far(ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, max_distance_m: float) -> torch.Tensor:
-    return (ball_pos_w[:, :2] - base_pos_w[:, :2]).norm(dim=-1) > max_distance_m
+    return planar_norm(ball_pos_w[:, :2] - base_pos_w[:, :2]) > max_distance_m
 
 
 def ball_too_fast(ball_vel_w: torch.Tensor, max_speed_mps: float) -> torch.Tensor:
