@@ -36,6 +36,7 @@ PARTS = {
     "CpuBackend._rollout (the physics alone)": (CpuBackend, "_rollout"),
     "World.reset": (World, "reset"),
     "read_snapshot": (env_module, "read_snapshot"),
+    "read_kinematics (reset envs)": (env_module, "read_kinematics"),
     "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
     "DribbleEnv._observations": (DribbleEnv, "_observations"),
     "ObservationHistory.fill (episode starts)": (ObservationHistory, "fill"),

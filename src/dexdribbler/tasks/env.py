@@ -36,7 +36,7 @@ from dexdribbler.tasks.observations import (
     prediction_gains,
     scale_vector,
 )
-from dexdribbler.tasks.state import Snapshot, read_snapshot, rotate_yaw, rotate_yaw_inverse
+from dexdribbler.tasks.state import Snapshot, read_kinematics, read_snapshot, rotate_yaw, rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
 
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
@@ -197,7 +197,9 @@ class DribbleEnv(VecEnv):
             world_ids = reset_ids[~unstable[reset_ids]].cpu().numpy()  # the world reset unstable envs itself
             self.world.reset(world_ids)
             self._start_episodes(reset_ids)
-            s.update_rows(reset_ids, read_snapshot(self.world, self.device, reset_ids))
+            # the rest of the step reads only kinematic fields of the reset envs (their sensor
+            # fields keep the readings of the physics step that ended their episodes)
+            s.update_rows(reset_ids, read_kinematics(self.world, self.device, reset_ids))
             self._reset_buffers(reset_ids, s)
         obs = self._observations(s, add_to_history=True, feet_idx=feet_idx)
         self.extras = {"time_outs": time_out, "log": log}

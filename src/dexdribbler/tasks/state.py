@@ -16,7 +16,9 @@ from dexdribbler.utils.vectors import vector_norms
 
 
 @dataclass
-class Snapshot:
+class Kinematics:
+    """The fields that follow from the generalised coordinates and velocities alone."""
+
     base_pos_w: torch.Tensor  # (N, 3)
     base_quat_w: torch.Tensor  # (N, 4) w x y z
     base_lin_vel_w: torch.Tensor  # (N, 3)
@@ -27,11 +29,17 @@ class Snapshot:
     projected_gravity_b: torch.Tensor  # (N, 3)
     joint_pos: torch.Tensor  # (N, J)
     joint_vel: torch.Tensor  # (N, J)
-    joint_torque: torch.Tensor  # (N, J)
     ball_pos_w: torch.Tensor  # (N, 3)
     ball_vel_w: torch.Tensor  # (N, 3)
     ball_pos_b: torch.Tensor  # (N, 3) relative to the base
     ball_vel_b: torch.Tensor  # (N, 3)
+
+
+@dataclass
+class Snapshot(Kinematics):
+    """The kinematics and what the sensors read at the end of the last physics step."""
+
+    joint_torque: torch.Tensor  # (N, J)
     foot_pos_w: torch.Tensor  # (N, F, 3)
     foot_xy_yaw: torch.Tensor  # (N, F, 2) relative to the base
     foot_speed: torch.Tensor  # (N, F)
@@ -40,9 +48,10 @@ class Snapshot:
     reference_vel_b: torch.Tensor  # (N, 3)
     body_contact_force: torch.Tensor  # (N, contact bodies) |F| at the end of the step (World.body_contact_force)
 
-    def update_rows(self, ids: torch.Tensor, rows: Snapshot) -> None:
-        """Replace the rows ``ids`` of every field by ``rows`` (a snapshot of those envs)."""
-        for f in fields(self):
+    def update_rows(self, ids: torch.Tensor, rows: Kinematics) -> None:
+        """Replace the rows ``ids`` of every field that ``rows`` (read for those envs) holds: all
+        of them for a :class:`Snapshot`, the kinematic ones for :class:`Kinematics`."""
+        for f in fields(rows):
             getattr(self, f.name)[ids] = getattr(rows, f.name)
 
 
@@ -67,16 +76,26 @@ def rotate_yaw(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
 
 
 def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:
-    """Copy the world's state (of ``env_ids``, default all) into a float32 snapshot.
+    """Copy the world's state (of ``env_ids``, default all) into a float32 snapshot."""
+    return Snapshot(**_read(world, device, env_ids, sensors=True))
+
+
+def read_kinematics(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Kinematics:
+    """The kinematic fields only (qpos and qvel): what envs just reset need, whose sensors still
+    hold the last physics step's readings."""
+    return Kinematics(**_read(world, device, env_ids, sensors=False))
+
+
+def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sensors: bool) -> dict[str, torch.Tensor]:
+    """The fields of :class:`Snapshot` (``sensors``) or of :class:`Kinematics`, float32.
 
     The backend's qpos, qvel and sensors are converted once each; every body-frame vector
-    is rotated by one batched product with the base rotation matrix.
+    is rotated by one batched quaternion product.
     """
     idx, backend = world.index, world.backend
     rows = slice(None) if env_ids is None else env_ids.cpu()
     qpos = backend.qpos[rows].to(device=device, dtype=torch.float32)
     qvel = backend.qvel[rows].to(device=device, dtype=torch.float32)
-    sensors = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
     n = qpos.shape[0]
     offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
     offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
@@ -89,46 +108,43 @@ def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | No
     base_vel = qvel[:, idx.base_qvel][:, :3]
     ball_pos = pos(qpos[:, idx.ball_qpos][:, :3])
     ball_vel = qvel[:, idx.ball_qvel][:, :3]
-    foot_pos = sensors[:, idx.foot_pos].reshape(n, -1, 3)
-    if offset_t is not None:
-        foot_pos = foot_pos + offset_t[:, None, :]
     gravity_w = world.gravity_direction_w.to(device=device, dtype=torch.float32).expand(n, 3)
-    world_vectors = torch.stack(
-        [
-            base_vel,
-            gravity_w,
-            ball_pos - base_pos,
-            ball_vel,
-            pos(sensors[:, idx.reference_pos]) - base_pos,
-            sensors[:, idx.reference_vel],
-        ],
-        dim=1,
-    )
-    # v_b = R^T v_w for all six vectors in one quaternion rotation (faster than bmm on CPU)
-    body = quat_rotate_inverse(quat[:, None, :].expand(-1, world_vectors.shape[1], -1), world_vectors)
+    world_vectors = [base_vel, gravity_w, ball_pos - base_pos, ball_vel]
+    if sensors:
+        readings = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
+        world_vectors += [pos(readings[:, idx.reference_pos]) - base_pos, readings[:, idx.reference_vel]]
+    # v_b = R^T v_w for all vectors in one quaternion rotation (faster than bmm on CPU)
+    body = quat_rotate_inverse(quat[:, None, :].expand(-1, len(world_vectors), -1), torch.stack(world_vectors, dim=1))
     yaw = yaw_from_quat(quat)
     ground = None if world.terrain_is_flat else world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
-    return Snapshot(
-        base_pos_w=base_pos,
-        base_quat_w=quat,
-        base_lin_vel_w=base_vel,
-        base_lin_vel_b=body[:, 0],
-        base_ang_vel_b=qvel[:, idx.base_qvel][:, 3:6],
-        base_height=base_pos[:, 2].clone() if ground is None else base_pos[:, 2] - ground,
-        yaw=yaw,
-        projected_gravity_b=body[:, 1],
-        joint_pos=qpos[:, idx.joint_qpos],
-        joint_vel=qvel[:, idx.joint_qvel],
-        joint_torque=sensors[:, idx.joint_torque],
-        ball_pos_w=ball_pos,
-        ball_vel_w=ball_vel,
-        ball_pos_b=body[:, 2],
-        ball_vel_b=body[:, 3],
-        foot_pos_w=foot_pos,
-        foot_xy_yaw=rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),
-        foot_speed=vector_norms(sensors[:, idx.foot_vel]),
-        foot_force=vector_norms(sensors[:, idx.foot_force]),
-        reference_pos_b=body[:, 4],
-        reference_vel_b=body[:, 5],
-        body_contact_force=vector_norms(sensors[:, idx.body_contact]),
-    )
+    out = {
+        "base_pos_w": base_pos,
+        "base_quat_w": quat,
+        "base_lin_vel_w": base_vel,
+        "base_lin_vel_b": body[:, 0],
+        "base_ang_vel_b": qvel[:, idx.base_qvel][:, 3:6],
+        "base_height": base_pos[:, 2].clone() if ground is None else base_pos[:, 2] - ground,
+        "yaw": yaw,
+        "projected_gravity_b": body[:, 1],
+        "joint_pos": qpos[:, idx.joint_qpos],
+        "joint_vel": qvel[:, idx.joint_qvel],
+        "ball_pos_w": ball_pos,
+        "ball_vel_w": ball_vel,
+        "ball_pos_b": body[:, 2],
+        "ball_vel_b": body[:, 3],
+    }
+    if not sensors:
+        return out
+    foot_pos = readings[:, idx.foot_pos].reshape(n, -1, 3)
+    if offset_t is not None:
+        foot_pos = foot_pos + offset_t[:, None, :]
+    return out | {
+        "joint_torque": readings[:, idx.joint_torque],
+        "foot_pos_w": foot_pos,
+        "foot_xy_yaw": rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),
+        "foot_speed": vector_norms(readings[:, idx.foot_vel]),
+        "foot_force": vector_norms(readings[:, idx.foot_force]),
+        "reference_pos_b": body[:, 4],
+        "reference_vel_b": body[:, 5],
+        "body_contact_force": vector_norms(readings[:, idx.body_contact]),
+    }
