@@ -21,7 +21,8 @@ same run, in alternating blocks so that both see the same machine state:
   ``--raw held`` is the method before 2026-12-13: raw steps carry on from the current state
   with the last controls held; it never resets the robots nor kicks the ball, so it
   simulates other states than the measured loop (on the task's benchmark, physics 2-4 %
-  slower than on the task's own states: the earlier ratios were too high, docs/task.md).
+  slower than on the task's own states in most runs: the earlier ratios tended to be
+  too high, docs/task.md).
 
 Env-side torch math runs on one intra-op thread (``utils.threads``), as during rollouts.
 
@@ -137,7 +138,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     block_s = cfg.seconds / (2 * cfg.blocks)
     rates: dict[str, list[float]] = {"raw": [], "full": []}
     backend = world.backend
-    recorder = _PhysicsRecorder(backend)
+    recorder = _PhysicsRecorder(backend, states=cfg.raw == "replay")
     # a full block also ends after this many physics calls: the recorded states (about 0.5 kB
     # per env and call) stay below about 130 MB at any batch size
     max_calls = max(8, 262_144 // cfg.num_envs)
@@ -223,11 +224,12 @@ def main(cfg: BenchSimCfg) -> dict[str, object]:
 
 
 class _PhysicsRecorder:
-    """Records the state and controls before each physics call of the full loop and replays
-    them as raw steps (see module docstring)."""
+    """Records the controls (and, with ``states``, the state) before each physics call of the
+    full loop and replays them as raw steps (see module docstring)."""
 
-    def __init__(self, backend: Backend) -> None:
+    def __init__(self, backend: Backend, states: bool = True) -> None:
         self.backend = backend
+        self.states = states
         self.calls: list[tuple[torch.Tensor, ...]] = []
         self.copy_s = 0.0
         self.raw_steps = 0
@@ -239,7 +241,8 @@ class _PhysicsRecorder:
         if self._recording:
             start = time.perf_counter()
             b = self.backend
-            self.calls.append((b.qpos.clone(), b.qvel.clone(), b.sim_time.clone(), ctrl.clone()))
+            state = (b.qpos.clone(), b.qvel.clone(), b.sim_time.clone()) if self.states else ()
+            self.calls.append((*state, ctrl.clone()))
             self.copy_s += time.perf_counter() - start
         self._step(ctrl, substeps)
 
@@ -255,6 +258,8 @@ class _PhysicsRecorder:
     def replay(self, substeps: int) -> float:
         """Every recorded call again from its own state; returns the timed seconds (physics
         calls only). The state after the full block is put back afterwards."""
+        if not self.states:
+            raise RuntimeError("this recorder keeps the controls only; make it with states=True to replay")
         b = self.backend
         ids = torch.arange(b.num_envs, device=b.device)
         after = (b.qpos.clone(), b.qvel.clone(), b.sim_time.clone())
@@ -273,7 +278,7 @@ class _PhysicsRecorder:
     def held(self, substeps: int, seconds: float) -> float:
         """Raw steps for ``seconds`` from the current state with the last controls (the earlier
         method; the state carries on into the next full block); returns the seconds."""
-        ctrl = self.calls[-1][3]
+        ctrl = self.calls[-1][-1]
         start, n = time.perf_counter(), 0
         while time.perf_counter() - start < seconds:
             self._step(ctrl, substeps)
