@@ -71,7 +71,7 @@ def run_circle(spec: PolicySpec, drag: float, num_runs: int, seed: int, laps: fl
     env = make_eval_env(spec, "flat", num_runs, seed, duration)
     env.world.randomizer.params.ball_drag[:] = drag
     env.world.randomizer.apply_drag(env.world.backend, env.world.all_envs())
-    env.world.randomizer.version += 1
+    env.world.randomizer.mark_changed(env.world.all_envs())
     set_ball_ahead(env, 0.35)
     env.reset_history()
     policy = load_eval_policy(spec, env, seed)

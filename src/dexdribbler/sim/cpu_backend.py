@@ -19,6 +19,7 @@ import torch
 from mujoco import rollout
 
 from dexdribbler.sim.backend import Backend, FieldIndex
+from dexdribbler.sim.model_writes import FlatModelWriter
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -58,6 +59,7 @@ class CpuBackend(Backend):
         self.device = torch.device("cpu")
         self.models = [copy.copy(model) for _ in range(num_envs)]
         self._views: dict[str, list[np.ndarray]] = {}
+        self._writer = FlatModelWriter(self.models)
         self._datas = [mujoco.MjData(model) for _ in range(threads)]
         self._pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
         self.nstate = mujoco.mj_stateSize(model, STATE_SPEC)
@@ -113,14 +115,18 @@ class CpuBackend(Backend):
             views[env][index] = value
 
     def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:
+        """One fancy assignment per env for all float64 fields (``sim/model_writes.py``); other
+        fields one assignment per field and env."""
         ids = np.asarray(env_ids.cpu(), dtype=np.int64)
         for name, _, values in updates:
             if len(values) != len(ids):
                 raise ValueError(f"set_model_fields({name!r}): {len(values)} values for {len(ids)} envs")
-        views = [(self._field_views(name), index, values) for name, index, values in updates]
-        for row, env in enumerate(ids):
-            for field, index, values in views:
-                field[env][index] = values[row]
+        batched = [u for u in updates if FlatModelWriter.supports(self.model, u[0])]
+        if batched:
+            self._writer.write(ids, batched)
+        for name, index, values in updates:
+            if not FlatModelWriter.supports(self.model, name):
+                self.set_model_field(name, env_ids, index, values)
 
     def _field_views(self, name: str) -> list[np.ndarray]:
         """Every env's array ``name`` (views into the models' memory, which lives as long as

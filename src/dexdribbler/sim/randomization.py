@@ -121,7 +121,12 @@ NOMINAL = {
 
 @dataclass
 class DRParams:
-    """Sampled parameters, one row per env (numpy float64)."""
+    """Sampled parameters, one row per env (numpy float64).
+
+    Every field is a column block (a view) of one (N, P) matrix, :attr:`matrix`, in field
+    order: a reset writes all of them in one assignment and the privileged block is one slice.
+    Edit values in place (``params.ball_drag[:] = ...``), never rebind a field.
+    """
 
     motor_stiffness_scale: np.ndarray  # (N, joints)
     motor_damping_scale: np.ndarray  # (N, joints)
@@ -149,22 +154,43 @@ class DRParams:
     )
     """Order of the DR block of the privileged state (released code)."""
 
+    def __post_init__(self) -> None:
+        blocks = [np.asarray(getattr(self, f.name), dtype=np.float64) for f in fields(self)]
+        self.matrix = np.concatenate([b.reshape(len(b), -1) for b in blocks], axis=1)
+        """(N, P) every parameter, fields in order; the fields are views of it."""
+        self.columns: dict[str, slice] = {}
+        start = 0
+        for f, block in zip(fields(self), blocks, strict=True):
+            width = block.reshape(len(block), -1).shape[1]
+            self.columns[f.name] = slice(start, start + width)
+            setattr(self, f.name, self.matrix[:, start : start + width])
+            start += width
+        if [self.columns[n] for n in self.PRIVILEGED] != [self.columns[f.name] for f in fields(self)][
+            : len(self.PRIVILEGED)
+        ]:
+            raise TypeError("the privileged fields must come first, in field order")  # pragma: no cover
+        self._privileged = slice(0, self.columns[self.PRIVILEGED[-1]].stop)
+        self._normalisation: dict[tuple[DomainRandCfg, Range], tuple[np.ndarray, np.ndarray]] = {}
+
     def layout(self) -> list[tuple[str, int]]:
         """(name, width) of each privileged block."""
         return [(name, getattr(self, name).shape[1]) for name in self.PRIVILEGED]
 
     def privileged(self, cfg: DomainRandCfg, drag_range: Range, rows: np.ndarray | None = None) -> np.ndarray:
-        """(N, 51 for Go1), or (len(rows), 51): DR parameters normalised to [0, 1]; the drag is
-        physical."""
-        blocks = []
-        for name in self.PRIVILEGED:
-            value = getattr(self, name) if rows is None else getattr(self, name)[rows]
-            if name == "ball_drag":
-                blocks.append(value)
-                continue
-            low, high = getattr(cfg, name)
-            blocks.append((value - low) / (high - low) if high > low else np.zeros_like(value))
-        return np.concatenate(blocks, axis=1)
+        """(N, 51 for Go1), or (len(rows), 51): DR parameters normalised to [0, 1] by their
+        configured ranges, (x - low) / (high - low) (0 for an empty range); the drag is physical."""
+        key = (cfg, tuple(drag_range))
+        norm = self._normalisation.get(key)
+        if norm is None:
+            low, span = [], []
+            for name in self.PRIVILEGED:
+                lo, hi = (0.0, 1.0) if name == "ball_drag" else getattr(cfg, name)  # x - 0 / 1 = x exactly
+                width = getattr(self, name).shape[1]
+                low += [lo] * width
+                span += [hi - lo if hi > lo else np.inf] * width  # (x - lo) / inf = 0
+            norm = self._normalisation[key] = (np.array(low), np.array(span))
+        block = self.matrix[:, self._privileged] if rows is None else self.matrix[rows, self._privileged]
+        return (block - norm[0]) / norm[1]
 
 
 def restitution_solref(e: np.ndarray, timeconst_s: float, max_restitution: float) -> np.ndarray:
@@ -179,6 +205,20 @@ def restitution_to_dampratio(e: np.ndarray, max_restitution: float) -> np.ndarra
     e = np.asarray(e, dtype=float)
     log_e = np.log(np.clip(e, 1e-12, max_restitution))
     return np.where(e > 0.0, -log_e / np.sqrt(math.pi**2 + log_e**2), 1.0)
+
+
+@dataclass(frozen=True)
+class _SamplePlan:
+    """Where each sampled column of :attr:`DRParams.matrix` takes its uniform number from."""
+
+    columns: slice | np.ndarray  # (C,) matrix columns, fields in field order (a slice when contiguous)
+    draw_width: int  # numbers drawn per env
+    field_start: np.ndarray  # (C,) start of the column's field in the draw, per env
+    field_width: np.ndarray  # (C,)
+    place: np.ndarray  # (C,) the column's place in its field
+    low: np.ndarray  # (C,) sampling range
+    span: np.ndarray  # (C,) high - low
+    nominal: np.ndarray  # (C,) values without randomisation
 
 
 class DomainRandomizer:
@@ -215,6 +255,7 @@ class DomainRandomizer:
             "camera_frame_rate": 1,
         }
         self.params = DRParams(**{k: np.full((num_envs, w), NOMINAL[k]) for k, w in widths.items()})
+        self._plans: dict[tuple[tuple[str, ...] | None, float], _SamplePlan] = {}
         self.version = 0
         """Incremented whenever any parameter changes (lets readers cache derived arrays)."""
         self.row_version = np.zeros(num_envs, dtype=np.int64)
@@ -260,23 +301,58 @@ class DomainRandomizer:
         """Resample ``names`` (default: all) for ``env_ids``.
 
         One uniform draw serves every parameter, split in field order: the same values as one
-        ``uniform(low, high)`` draw per field (numpy forms both as low + (high - low) u)."""
+        ``uniform(low, high)`` draw per field (numpy forms both as low + (high - low) u), written
+        in one assignment."""
+        env_ids = np.asarray(env_ids, dtype=np.int64)
+        self.mark_changed(env_ids)
+        plan = self._plan(names)
+        n = len(env_ids)
+        rows = (env_ids, plan.columns) if isinstance(plan.columns, slice) else (env_ids[:, None], plan.columns)
+        if not self.cfg.enabled:
+            self.params.matrix[rows] = plan.nominal
+            return
+        u = self.rng.random(n * plan.draw_width)
+        # value (env i, column j) = u[n * (start of j's field in the draw) + i * (field width) + (j's place in it)]
+        draw = n * plan.field_start + np.arange(n)[:, None] * plan.field_width + plan.place
+        self.params.matrix[rows] = plan.low + plan.span * u[draw]
+
+    def mark_changed(self, env_ids: np.ndarray) -> None:
+        """Record that the parameters of ``env_ids`` changed (after an edit from outside too), so
+        that readers that cache derived arrays (the env's privileged state) refresh those rows."""
         self.version += 1
         self.row_version[env_ids] = self.version
-        n = len(env_ids)
-        chosen = [(f.name, getattr(self.params, f.name)) for f in fields(self.params)]
-        chosen = [(name, array) for name, array in chosen if names is None or name in names]
-        if not self.cfg.enabled:
-            for name, array in chosen:
-                array[env_ids] = self.nominal(name)
-            return
-        u = self.rng.random(n * sum(array.shape[1] for _, array in chosen))
-        start = 0
-        for name, array in chosen:
-            width = array.shape[1]
-            low, high = self.sampling_range(name)
-            array[env_ids] = low + (high - low) * u[start : start + n * width].reshape(n, width)
-            start += n * width
+
+    def _plan(self, names: tuple[str, ...] | None) -> _SamplePlan:
+        key = (names, self._scale)
+        plan = self._plans.get(key)
+        if plan is None:
+            if len(self._plans) > 16:  # scales of a curriculum: keep only recent ones
+                self._plans.clear()
+            chosen = [f.name for f in fields(self.params) if names is None or f.name in names]
+            unknown = sorted(set(names or ()) - set(self.params.columns))
+            if unknown or not chosen:
+                raise ValueError(f"unknown DR parameters {unknown or names}; known: {list(self.params.columns)}")
+            columns, field_start, field_width, place, low, span, nominal = [], [], [], [], [], [], []
+            start = 0
+            for name in chosen:
+                sl = self.params.columns[name]
+                width = sl.stop - sl.start
+                lo, hi = self.sampling_range(name)
+                columns += range(sl.start, sl.stop)
+                field_start += [start] * width
+                field_width += [width] * width
+                place += range(width)
+                low += [lo] * width
+                span += [hi - lo] * width
+                nominal += [self.nominal(name)] * width
+                start += width
+            contiguous = columns == list(range(columns[0], columns[-1] + 1))
+            plan = self._plans[key] = _SamplePlan(
+                slice(columns[0], columns[-1] + 1) if contiguous else np.array(columns),
+                start,
+                *(np.array(v) for v in (field_start, field_width, place, low, span, nominal)),
+            )
+        return plan
 
     def _motor_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
         p = self.params
