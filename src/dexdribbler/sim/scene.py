@@ -83,11 +83,13 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
     sensor = ET.SubElement(root, "sensor")
     for site in robot.foot_sites:
         ET.SubElement(sensor, "framepos", name=f"{site}_pos", objtype="site", objname=site)
-    for site in robot.foot_sites:
-        ET.SubElement(sensor, "framelinvel", name=f"{site}_vel", objtype="site", objname=site)
     ref = robot.ball_reference_body
     ET.SubElement(sensor, "framepos", name=f"{ref}_origin_pos", objtype="xbody", objname=ref)
     ET.SubElement(sensor, "framelinvel", name=f"{ref}_origin_vel", objtype="xbody", objname=ref)
+    # foot velocities, foot forces and body contacts next to each other: the task reads their
+    # magnitudes, one norm over the block (SceneIndex.magnitude_block)
+    for site in robot.foot_sites:
+        ET.SubElement(sensor, "framelinvel", name=f"{site}_vel", objtype="site", objname=site)
     for geom in robot.foot_geoms:
         ET.SubElement(sensor, "contact", name=f"{geom}_force", geom1=geom, num="1", data="force", reduce="netforce")
     for body in contact_bodies(robot):
@@ -129,6 +131,9 @@ class SceneIndex:
     foot_force: slice
     body_contact: slice
     """Contact force (world xyz, N) of each of ``contact_bodies``: 3 values a body."""
+    magnitude_block: slice
+    """``foot_vel``, ``foot_force`` and ``body_contact`` together (adjacent xyz vectors whose
+    magnitudes the task reads in one pass)."""
     contact_body_names: tuple[str, ...]
     termination_contact_idx: np.ndarray
     penalty_contact_idx: np.ndarray
@@ -194,6 +199,12 @@ def index_scene(model: mujoco.MjModel, robot: RobotSpec) -> SceneIndex:
         reference_vel=_sensor_block(model, [f"{robot.ball_reference_body}_origin_vel"]),
         foot_force=_sensor_block(model, [f"{g}_force" for g in robot.foot_geoms]),
         body_contact=_sensor_block(model, [f"{b}_contact" for b in bodies]),
+        magnitude_block=_sensor_block(
+            model,
+            [f"{s}_vel" for s in robot.foot_sites]
+            + [f"{g}_force" for g in robot.foot_geoms]
+            + [f"{b}_contact" for b in bodies],
+        ),
         contact_body_names=bodies,
         termination_contact_idx=np.array([bodies.index(b) for b in robot.termination_bodies]),
         penalty_contact_idx=np.array([bodies.index(b) for b in robot.collision_penalty_bodies]),

@@ -201,7 +201,7 @@ class DribbleEnv(VecEnv):
             # fields keep the readings of the physics step that ended their episodes)
             s.update_rows(reset_ids, read_kinematics(self.world, self.device, reset_ids))
             self._reset_buffers(reset_ids, s)
-        obs = self._observations(s, add_to_history=True, feet_idx=feet_idx)
+        obs = self._observations(s, add_to_history=True, feet_idx=feet_idx, started=reset_ids)
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
 
@@ -365,7 +365,15 @@ class DribbleEnv(VecEnv):
         predicted = predict_with_gains(s.ball_pos_b, s.ball_vel_b, self._prediction_gains)  # gains of params' drag
         return torch.cat([params, *body, predicted], dim=-1)
 
-    def _observations(self, s: Snapshot, add_to_history: bool, feet_idx: torch.Tensor | None = None) -> TensorDict:
+    def _observations(
+        self,
+        s: Snapshot,
+        add_to_history: bool,
+        feet_idx: torch.Tensor | None = None,
+        started: torch.Tensor | None = None,
+    ) -> TensorDict:
+        """The observation groups; ``started``: the envs whose episodes start now (default:
+        those at episode step 0), whose history is filled with this observation."""
         clip = self.cfg.observations.clip
         clean = self._step_observation(s, feet_idx)
         # uniform noise in [-n, n] per value: clean + (2 u - 1) n = (clean - n) + u 2n
@@ -373,7 +381,7 @@ class DribbleEnv(VecEnv):
         noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
         if add_to_history:
             self.observation_history.push(noisy)
-        self.observation_history.fill(noisy, self.episode_length_buf == 0)
+        self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)
         params = self._dr_params()
         critic = self._critic(clean, s, params).clamp_(-clip, clip)
         return TensorDict(
@@ -435,7 +443,8 @@ class DribbleEnv(VecEnv):
         means = (self.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())
-        counts = torch.stack([causes[name][ids] for name in TERMINATION_CAUSES], dim=-1).sum(dim=0).tolist()
+        # every cause ends the episode: its envs are all among ``ids``, so count over all envs
+        counts = torch.stack([causes[name] for name in TERMINATION_CAUSES]).sum(dim=1).tolist()
         log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(TERMINATION_CAUSES, counts, strict=True)})
         return log
 

@@ -61,19 +61,20 @@ class ObservationHistory:
         self._start = 0 if wrap else start
 
     def fill(self, step_obs: torch.Tensor, fresh: torch.Tensor) -> None:
-        """Every slot of the envs in the mask ``fresh`` (N,) = their step observation (N, D);
-        the previous window stays intact (see module docstring)."""
-        if not bool(fresh.any()):
+        """Every slot of the envs ``fresh`` (a mask (N,) or the env indices) = their step
+        observation (N, D); the previous window stays intact (see module docstring)."""
+        rows = fresh.nonzero().squeeze(-1) if fresh.dtype == torch.bool else fresh
+        if len(rows) == 0:
             return
         held, other = self._active, 1 - self._active
         stale = self._stale[other]
         if bool(stale.any()):
-            rows = stale.nonzero().squeeze(-1)
-            self._window_of(other)[rows] = self._window_of(held)[rows]
+            behind = stale.nonzero().squeeze(-1)
+            self._window_of(other)[behind] = self._window_of(held)[behind]
             stale.zero_()
         self._active = other
-        self._window_of(other)[fresh] = step_obs[fresh, None].expand(-1, self.length, -1)
-        self._stale[held].logical_or_(fresh)
+        self._window_of(other)[rows] = step_obs[rows, None].expand(-1, self.length, -1)
+        self._stale[held][rows] = True
 
     def set_latest(self, columns: slice, values: torch.Tensor, rows: torch.Tensor | slice | int = slice(None)) -> None:
         """Overwrite columns of the newest step (of ``rows``) in both buffers."""

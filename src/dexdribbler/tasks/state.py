@@ -135,6 +135,9 @@ def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sens
     }
     if not sensors:
         return out
+    # |v| of foot velocities, foot forces and body contacts: adjacent sensors, one pass
+    block = idx.magnitude_block
+    magnitudes = vector_norms(readings[:, block])
     foot_pos = readings[:, idx.foot_pos].reshape(n, -1, 3)
     if offset_t is not None:
         foot_pos = foot_pos + offset_t[:, None, :]
@@ -142,9 +145,14 @@ def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sens
         "joint_torque": readings[:, idx.joint_torque],
         "foot_pos_w": foot_pos,
         "foot_xy_yaw": rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),
-        "foot_speed": vector_norms(readings[:, idx.foot_vel]),
-        "foot_force": vector_norms(readings[:, idx.foot_force]),
+        "foot_speed": magnitudes[:, _vectors_of(idx.foot_vel, block)],
+        "foot_force": magnitudes[:, _vectors_of(idx.foot_force, block)],
         "reference_pos_b": body[:, 4],
         "reference_vel_b": body[:, 5],
-        "body_contact_force": vector_norms(readings[:, idx.body_contact]),
+        "body_contact_force": magnitudes[:, _vectors_of(idx.body_contact, block)],
     }
+
+
+def _vectors_of(values: slice, block: slice) -> slice:
+    """The vectors (3 values each) of the sensor slice ``values`` among those of ``block``."""
+    return slice((values.start - block.start) // 3, (values.stop - block.start) // 3)
