@@ -175,3 +175,22 @@ def test_scale_narrows_sampling_towards_nominal_but_not_the_normalisation() -> N
     np.testing.assert_allclose(payload, (p.payload_kg[:, 0] + 1.0) / 3.0)
     with pytest.raises(ValueError, match=r"scale must be in \[0, 1\], got 1.5"):
         dr.scale = 1.5
+
+
+def test_privileged_float32_array_follows_samples_and_marked_edits() -> None:
+    cfg = DomainRandCfg()
+    world = World(WorldCfg(randomization=cfg), 6, seed=0, threads=1)
+    dr = world.randomizer
+    full = lambda: dr.params.privileged(cfg, dr.drag_range).astype(np.float32)  # noqa: E731
+    np.testing.assert_array_equal(dr.privileged_f32, full())
+    dr.sample(np.array([4, 1]))
+    dr.sample(np.array([2]), ("ball_drag",))
+    np.testing.assert_array_equal(dr.privileged_f32, full())
+    version = dr.version
+    dr.params.ball_drag[3] = 0.123  # an edit from outside, then marked
+    dr.mark_changed(np.array([3]))
+    assert dr.privileged_f32[3, -1] == np.float32(0.123) and dr.version == version + 1
+    assert dr.row_version[3] == dr.version and dr.row_version[0] < dr.version
+    with pytest.raises(ValueError, match=r"unknown DR parameters \['ball_dragg'\]"):
+        dr.sample(np.array([0]), ("ball_dragg",))
+    world.close()

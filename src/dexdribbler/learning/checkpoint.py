@@ -2,9 +2,9 @@
 
 A checkpoint holds the actor (with estimator and normalisers), the critic, the optimiser
 (with the adaptive learning rate), the iteration, the RNG states of torch, numpy (the
-world) and the env's torch generator, the training config and the observation layout. A
-file that is not a dexdribbler checkpoint, is truncated, or was trained for another method
-or observation layout gets a clear error.
+world) and the env's generators (torch; numpy for the observation noise), the training
+config and the observation layout. A file that is not a dexdribbler checkpoint, is
+truncated, or was trained for another method or observation layout gets a clear error.
 """
 
 from __future__ import annotations

@@ -149,6 +149,7 @@ class Trainer:
                 "numpy_global": np.random.get_state(),
                 "world": world.rng.bit_generator.state,
                 "env": self.env.generator.get_state(),
+                "env_noise": self.env.noise_rng.bit_generator.state,
             },
             "train_cfg": config_dict(self.cfg),
             "env_cfg": config_dict(self.env.cfg),
@@ -175,6 +176,8 @@ class Trainer:
         np.random.set_state(rng["numpy_global"])
         self.env.world.rng.bit_generator.state = rng["world"]
         self.env.generator.set_state(rng["env"])
+        if "env_noise" in rng:  # checkpoints before the noise generator had its own stream
+            self.env.noise_rng.bit_generator.state = rng["env_noise"]
         if not self.quiet:
             print(f"resumed from {path} at iteration {self.iteration}")
 

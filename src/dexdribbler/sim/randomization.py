@@ -256,6 +256,9 @@ class DomainRandomizer:
         }
         self.params = DRParams(**{k: np.full((num_envs, w), NOMINAL[k]) for k, w in widths.items()})
         self._plans: dict[tuple[tuple[str, ...] | None, float], _SamplePlan] = {}
+        self.privileged_f32 = self.params.privileged(cfg, self.drag_range).astype(np.float32)
+        """(N, 51) :meth:`DRParams.privileged` in float32, kept current by :meth:`mark_changed` (the
+        privileged state and estimator targets read it; on the CPU without a copy)."""
         self.version = 0
         """Incremented whenever any parameter changes (lets readers cache derived arrays)."""
         self.row_version = np.zeros(num_envs, dtype=np.int64)
@@ -304,21 +307,22 @@ class DomainRandomizer:
         ``uniform(low, high)`` draw per field (numpy forms both as low + (high - low) u), written
         in one assignment."""
         env_ids = np.asarray(env_ids, dtype=np.int64)
-        self.mark_changed(env_ids)
         plan = self._plan(names)
         n = len(env_ids)
         rows = (env_ids, plan.columns) if isinstance(plan.columns, slice) else (env_ids[:, None], plan.columns)
         if not self.cfg.enabled:
             self.params.matrix[rows] = plan.nominal
-            return
-        u = self.rng.random(n * plan.draw_width)
-        # value (env i, column j) = u[n * (start of j's field in the draw) + i * (field width) + (j's place in it)]
-        draw = n * plan.field_start + np.arange(n)[:, None] * plan.field_width + plan.place
-        self.params.matrix[rows] = plan.low + plan.span * u[draw]
+        else:
+            u = self.rng.random(n * plan.draw_width)
+            # value (env i, column j) = u[n * (start of j's field in the draw) + i * (field width) + (j's place in it)]
+            draw = n * plan.field_start + np.arange(n)[:, None] * plan.field_width + plan.place
+            self.params.matrix[rows] = plan.low + plan.span * u[draw]
+        self.mark_changed(env_ids)
 
     def mark_changed(self, env_ids: np.ndarray) -> None:
-        """Record that the parameters of ``env_ids`` changed (after an edit from outside too), so
-        that readers that cache derived arrays (the env's privileged state) refresh those rows."""
+        """Record that the parameters of ``env_ids`` changed (after an edit from outside too):
+        refreshes their rows of :attr:`privileged_f32` and the versions readers cache by."""
+        self.privileged_f32[env_ids] = self.params.privileged(self.cfg, self.drag_range, env_ids)
         self.version += 1
         self.row_version[env_ids] = self.version
 

@@ -36,7 +36,7 @@ from dexdribbler.tasks.observations import (
     prediction_gains,
     scale_vector,
 )
-from dexdribbler.tasks.state import Snapshot, read_kinematics, read_snapshot, rotate_yaw, rotate_yaw_inverse
+from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, read_snapshot, rotate_yaw, rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
 
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
@@ -69,6 +69,8 @@ class DribbleEnv(VecEnv):
         self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
         self.command_interval = max(1, round(cfg.commands.resample_interval_s / self.dt_s))
         self.generator = torch.Generator().manual_seed(seed)
+        # observation noise: numpy's PCG64 makes float32 uniforms at about twice torch's speed on the CPU
+        self.noise_rng = np.random.default_rng([seed, 1])
         dev, nj = self.device, self.robot.num_joints
         self.default_joint_pos = torch.tensor(self.robot.default_joint_pos_rad, device=dev)
         ranges = torch.tensor(self.robot.joint_range_rad, device=dev)
@@ -131,13 +133,13 @@ class DribbleEnv(VecEnv):
 
     # ------------------------------------------------------------------ rsl-rl interface
     def get_observations(self) -> TensorDict:
-        return self._observations(read_snapshot(self.world, self.device), add_to_history=False)
+        return self._observations(read_kinematics(self.world, self.device), add_to_history=False)
 
     def reset_all(self) -> TensorDict:
         ids = torch.arange(self.num_envs, device=self.device)
         self.world.reset()
         self._start_episodes(ids)
-        self._reset_buffers(ids, read_snapshot(self.world, self.device))
+        self._reset_buffers(ids, read_kinematics(self.world, self.device))
         return self.get_observations()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -307,7 +309,7 @@ class DribbleEnv(VecEnv):
         lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
         self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
 
-    def _step_observation(self, s: Snapshot, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
+    def _step_observation(self, s: Kinematics, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
         """The 49-value step observation (unscaled order of POLICY_TERMS), scaled; ``feet_idx``:
         the feet's gait indices of this step when the caller has them."""
         clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
@@ -327,24 +329,22 @@ class DribbleEnv(VecEnv):
         return raw * self.obs_scale
 
     def _dr_params(self) -> torch.Tensor:
-        """(N, 51) DR parameters, normalised (the drag, last, physical); cached with the ball
-        prediction gains of the drag, and only the rows whose parameters changed since the last
-        call are recomputed."""
+        """(N, 51) DR parameters, normalised (the drag, last, physical): the randomiser's float32
+        array (on the CPU a view of it; elsewhere a copy whose changed rows are refreshed), with
+        the ball prediction gains of the drag for only the rows that changed since the last call."""
         dr = self.world.randomizer
         if self._dr_cache_version < 0:
-            array = dr.params.privileged(dr.cfg, dr.drag_range)
-            self._dr_cache = torch.from_numpy(array).to(self.device, torch.float32)
+            self._dr_cache = torch.from_numpy(dr.privileged_f32).to(self.device)
             self._prediction_gains = prediction_gains(self._dr_cache[:, -1], self.dt_s)
         elif self._dr_cache_version != dr.version:
-            rows = np.flatnonzero(dr.row_version > self._dr_cache_version)
-            changed = torch.from_numpy(dr.params.privileged(dr.cfg, dr.drag_range, rows)).to(self.device, torch.float32)
-            rows_t = torch.from_numpy(rows).to(self.device)
-            self._dr_cache[rows_t] = changed
-            self._prediction_gains[rows_t] = prediction_gains(changed[:, -1], self.dt_s)
+            rows = torch.from_numpy(np.flatnonzero(dr.row_version > self._dr_cache_version)).to(self.device)
+            if self.device.type != "cpu":
+                self._dr_cache[rows] = torch.from_numpy(dr.privileged_f32[rows.cpu().numpy()]).to(self.device)
+            self._prediction_gains[rows] = prediction_gains(self._dr_cache[rows, -1], self.dt_s)
         self._dr_cache_version = dr.version
         return self._dr_cache
 
-    def _critic(self, clean: torch.Tensor, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+    def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
         """The current step observation and the privileged state, in one concatenation."""
         return torch.cat(
             [
@@ -358,7 +358,7 @@ class DribbleEnv(VecEnv):
             dim=-1,
         )
 
-    def _estimator_targets(self, s: Snapshot, params: torch.Tensor) -> torch.Tensor:
+    def _estimator_targets(self, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
         body = [s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], s.ball_pos_b, s.ball_vel_b]
         if self.cfg.observations.estimator_targets == "reduced":
             return torch.cat(body, dim=-1)
@@ -367,7 +367,7 @@ class DribbleEnv(VecEnv):
 
     def _observations(
         self,
-        s: Snapshot,
+        s: Kinematics,
         add_to_history: bool,
         feet_idx: torch.Tensor | None = None,
         started: torch.Tensor | None = None,
@@ -377,7 +377,7 @@ class DribbleEnv(VecEnv):
         clip = self.cfg.observations.clip
         clean = self._step_observation(s, feet_idx)
         # uniform noise in [-n, n] per value: clean + (2 u - 1) n = (clean - n) + u 2n
-        uniform = torch.rand(clean.shape, generator=self.generator).to(self.device)
+        uniform = torch.from_numpy(self.noise_rng.random(clean.shape, dtype=np.float32)).to(self.device)
         noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
         if add_to_history:
             self.observation_history.push(noisy)
@@ -417,7 +417,7 @@ class DribbleEnv(VecEnv):
             kick_ids.numpy(), distance.double().numpy(), speed.double().numpy(), yaw.double().numpy()
         )
 
-    def _reset_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
+    def _reset_buffers(self, ids: torch.Tensor, s: Kinematics) -> None:
         self.episode_length_buf[ids] = 0
         self.gait_index[ids] = 0.0
         self.integral_w[ids] = 0.0
@@ -431,7 +431,7 @@ class DribbleEnv(VecEnv):
         self.frame_rate.copy_(torch.from_numpy(rate))
         self._fill_ball_buffers(ids, s)
 
-    def _fill_ball_buffers(self, ids: torch.Tensor, s: Snapshot) -> None:
+    def _fill_ball_buffers(self, ids: torch.Tensor, s: Kinematics) -> None:
         """Every lag slot and the observed ball of ``ids`` = the ball's state now."""
         current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)[ids]
         self.ball_history_b[ids] = current[:, None].expand(-1, self.ball_history_b.shape[1], -1)
@@ -457,7 +457,7 @@ class DribbleEnv(VecEnv):
     def reset_history(self) -> None:
         """Re-read the state into the ball buffers and fill the history with the current
         observation (after an external edit of the world state, e.g. by an experiment)."""
-        s = read_snapshot(self.world, self.device)
+        s = read_kinematics(self.world, self.device)
         ids = torch.arange(self.num_envs, device=self.device)
         self._fill_ball_buffers(ids, s)
         saved = self.episode_length_buf.clone()
