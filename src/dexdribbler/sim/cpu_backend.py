@@ -121,12 +121,13 @@ class CpuBackend(Backend):
         for name, _, values in updates:
             if len(values) != len(ids):
                 raise ValueError(f"set_model_fields({name!r}): {len(values)} values for {len(ids)} envs")
-        batched = [u for u in updates if FlatModelWriter.supports(self.model, u[0])]
+        batched, single = [], []
+        for update in updates:
+            (batched if self._writer.supports(update[0]) else single).append(update)
         if batched:
             self._writer.write(ids, batched)
-        for name, index, values in updates:
-            if not FlatModelWriter.supports(self.model, name):
-                self.set_model_field(name, env_ids, index, values)
+        for name, index, values in single:
+            self.set_model_field(name, env_ids, index, values)
 
     def _field_views(self, name: str) -> list[np.ndarray]:
         """Every env's array ``name`` (views into the models' memory, which lives as long as

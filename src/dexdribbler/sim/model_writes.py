@@ -45,16 +45,20 @@ class FlatModelWriter:
     def __init__(self, models: Sequence[mujoco.MjModel]) -> None:
         self.models = models
         self._names: set[str] = set()
-        self._base_name = ""
+        self._supported: dict[str, bool] = {}
         self._views: list[np.ndarray] = []
         self._field_offsets: dict[str, int] = {}  # element offset of each field from the view's start
         self._plans: dict[tuple, tuple[np.ndarray, list[tuple[int, ...]]]] = {}  # updates -> offsets, shapes
 
-    @staticmethod
-    def supports(model: mujoco.MjModel, name: str) -> bool:
-        """True for a C-contiguous float64 field of ``model`` (the fields this writer can batch)."""
-        array = getattr(model, name, None)
-        return isinstance(array, np.ndarray) and array.dtype == np.float64 and array.flags.c_contiguous
+    def supports(self, name: str) -> bool:
+        """True for a C-contiguous float64 field (the fields this writer can batch); looked up once
+        per name."""
+        known = self._supported.get(name)
+        if known is None:
+            array = getattr(self.models[0], name, None)
+            ok = isinstance(array, np.ndarray) and array.dtype == np.float64 and array.flags.c_contiguous
+            known = self._supported[name] = bool(ok)
+        return known
 
     def write(self, env_ids: np.ndarray, updates: Sequence[Update]) -> None:
         """``model.<name>[index] = values[row]`` for every update and every env ``env_ids[row]``
@@ -88,13 +92,13 @@ class FlatModelWriter:
         if names <= self._names:
             return
         for name in names:
-            if not self.supports(self.models[0], name):
+            if not self.supports(name):
                 raise ValueError(f"model field {name!r} is not a contiguous float64 array; use set_model_field")
         self._names |= names
         first = self.models[0]
         start = min(_address(getattr(first, n)) for n in self._names)
         end = max(_address(getattr(first, n)) + getattr(first, n).nbytes for n in self._names)
-        self._base_name = min(self._names, key=lambda n: _address(getattr(first, n)))
+        base_name = min(self._names, key=lambda n: _address(getattr(first, n)))
         relative = {n: _address(getattr(first, n)) - start for n in self._names}
         if any(r % 8 for r in relative.values()):
             raise RuntimeError(f"model fields {sorted(self._names)} are not 8-byte aligned against each other")
@@ -103,7 +107,7 @@ class FlatModelWriter:
         count = (end - start) // 8
         views = []
         for env, model in enumerate(self.models):
-            base = getattr(model, self._base_name)
+            base = getattr(model, base_name)
             origin = _address(base)
             for n in self._names:
                 if _address(getattr(model, n)) - origin != relative[n]:

@@ -165,10 +165,8 @@ class DRParams:
             self.columns[f.name] = slice(start, start + width)
             setattr(self, f.name, self.matrix[:, start : start + width])
             start += width
-        if [self.columns[n] for n in self.PRIVILEGED] != [self.columns[f.name] for f in fields(self)][
-            : len(self.PRIVILEGED)
-        ]:
-            raise TypeError("the privileged fields must come first, in field order")  # pragma: no cover
+        if list(self.columns)[: len(self.PRIVILEGED)] != list(self.PRIVILEGED):  # pragma: no cover
+            raise TypeError("the privileged fields must come first, in field order")
         self._privileged = slice(0, self.columns[self.PRIVILEGED[-1]].stop)
         self._normalisation: dict[tuple[DomainRandCfg, Range], tuple[np.ndarray, np.ndarray]] = {}
 
