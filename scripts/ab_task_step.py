@@ -8,7 +8,9 @@ from each (same seed and settings) and steps them alternately with the benchmark
 actions (one torch thread, inference mode; which env goes first alternates per step). Prints
 the median and mean time per step outside ``World.step`` (the task's own work) and inside it.
 Both envs see the same machine state at every moment, so differences of 0.2 ms show through
-the machine's drift, which moves single ``bench sim`` runs by more than that.
+the machine's drift, which moves single ``bench sim`` runs by more than that. Also prints on how
+many steps the two envs' episode ends (``dones``) differ: 0 when both checkouts simulate the
+same physics for the same actions.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ def main() -> None:
             "this": env_new.DribbleEnv(config_new.DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads),
         }
         times: dict[str, dict[str, list[float]]] = {k: {"whole": [], "world": []} for k in envs}
+        dones: dict[str, list[torch.Tensor]] = {k: [] for k in envs}
         for name, env in envs.items():
             world_step = env.world.step
 
@@ -76,8 +79,9 @@ def main() -> None:
             for i in range(args.steps + 10):
                 for name in ("base", "this") if i % 2 else ("this", "base"):
                     start = time.perf_counter()
-                    envs[name].step(actions[i % 8])
+                    _, _, done, _ = envs[name].step(actions[i % 8])
                     times[name]["whole"].append(time.perf_counter() - start)
+                    dones[name].append(done.clone())
         for env in envs.values():
             env.close()
     for name, t in times.items():
@@ -87,6 +91,8 @@ def main() -> None:
             f"{name}: outside World.step median {np.median(outside):.2f} ms, mean {outside.mean():.2f} ms; "
             f"World.step median {1e3 * np.median(world):.2f} ms"
         )
+    differ = sum(not torch.equal(a, b) for a, b in zip(dones["base"], dones["this"], strict=True))
+    print(f"episode ends differ on {differ} of {len(dones['this'])} steps")
 
 
 if __name__ == "__main__":

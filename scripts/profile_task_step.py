@@ -72,9 +72,10 @@ def main() -> None:
         for i in range(5):  # warm-up
             env.step(actions[i % 8])
         totals.clear()
+        resets = 0
         start = time.perf_counter()
         for i in range(args.steps):
-            env.step(actions[i % 8])
+            resets += int(env.step(actions[i % 8])[2].sum())
         whole = time.perf_counter() - start
         task_totals = dict(totals)  # the raw loop below calls the rollout too
         # as bench sim: the backend's step with the actuator targets of the same actions, cycled
@@ -86,7 +87,10 @@ def main() -> None:
         raw = time.perf_counter() - start
         ops = count_ops(env, actions) if args.count_ops else None
     env.close()
-    print(f"{args.num_envs} envs, {args.threads} physics threads, {args.steps} steps")
+    print(
+        f"{args.num_envs} envs, {args.threads} physics threads, {args.steps} steps, "
+        f"{resets / args.steps:.1f} resets per step"
+    )
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
     for name in PARTS:
         print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")

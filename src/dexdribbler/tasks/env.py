@@ -69,7 +69,8 @@ class DribbleEnv(VecEnv):
         self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
         self.command_interval = max(1, round(cfg.commands.resample_interval_s / self.dt_s))
         self.generator = torch.Generator().manual_seed(seed)
-        # observation noise: numpy's PCG64 makes float32 uniforms at about twice torch's speed on the CPU
+        # observation noise: numpy's PCG64 makes float32 uniforms faster than torch's generator on
+        # the CPU (timeit figures in docs/task.md, throughput)
         self.noise_rng = np.random.default_rng([seed, 1])
         dev, nj = self.device, self.robot.num_joints
         self.default_joint_pos = torch.tensor(self.robot.default_joint_pos_rad, device=dev)
