@@ -1,6 +1,6 @@
 """Where the time of one dribbling-task step goes, in the loop (caches as MuJoCo leaves them).
 
-    python scripts/profile_task_step.py [--num-envs 1024] [--threads 2] [--steps 200] [--count-ops]
+    python scripts/profile_task_step.py [--num-envs 1024] [--threads 2] [--steps 200] [--count-ops] [--compile]
 
 Runs ``DribbleEnv.step`` with the benchmark's random actions (as ``dexdribbler bench sim
 --task``) under inference mode and one torch thread, and prints the mean milliseconds per step
@@ -9,7 +9,8 @@ of the whole step and of its parts (each part timed by wrapping its function; th
 observations). Then the same number of raw steps (``Backend.step`` with the actuator targets
 of the same actions, as ``bench sim`` times it) for comparison with the rollout inside the task step. ``--count-ops``
 also counts the torch operators one task step dispatches (top-level ``aten::`` calls under
-``torch.profiler``, over 20 steps).
+``torch.profiler``, over 20 steps). ``--compile`` compiles the env's math as training does; the
+parts inside the compiled functions (snapshot, reward) are then not timed on their own.
 """
 
 from __future__ import annotations
@@ -35,12 +36,15 @@ PARTS = {
     "World.step (physics + world bookkeeping)": (World, "step"),
     "CpuBackend._rollout (the physics alone)": (CpuBackend, "_rollout"),
     "World.reset": (World, "reset"),
-    "read_snapshot": (env_module, "read_snapshot"),
+    "DribbleEnv._step_math (reward, terminations)": (DribbleEnv, "_step_math_eager"),
+    "snapshot_fields": (env_module, "snapshot_fields"),
     "read_kinematics (reset envs)": (env_module, "read_kinematics"),
     "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
     "DribbleEnv._observations": (DribbleEnv, "_observations"),
     "ObservationHistory.fill (episode starts)": (ObservationHistory, "fill"),
 }
+# traced by torch.compile with --compile (a timer inside would break the graph): not wrapped then
+INSIDE_COMPILED = {"snapshot_fields", "DribbleEnv._reward (terms, guidance, shaping)"}
 
 
 def main() -> None:
@@ -49,6 +53,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--count-ops", action="store_true", help="count the torch ops of one step")
+    parser.add_argument("--compile", action="store_true", help="compile the env's math (as training)")
     args = parser.parse_args()
     totals: dict[str, float] = defaultdict(float)
 
@@ -64,8 +69,13 @@ def main() -> None:
         return wrapper
 
     for name, (owner, attr) in PARTS.items():
+        if args.compile and (name in INSIDE_COMPILED or attr == "_step_math_eager"):
+            continue
         setattr(owner, attr, timed(name, getattr(owner, attr)))
-    env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads)
+    env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads, compile_math=args.compile)
+    if args.compile:  # time the compiled call as a whole
+        name = "DribbleEnv._step_math (reward, terminations)"
+        env._step_math = timed(name, env._step_math)  # type: ignore[method-assign]
     gen = torch.Generator().manual_seed(0)
     actions = [0.5 * torch.randn(args.num_envs, env.num_actions, generator=gen) for _ in range(8)]
     with torch_threads(1), torch.inference_mode():
@@ -93,6 +103,9 @@ def main() -> None:
     )
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
     for name in PARTS:
+        if args.compile and name in INSIDE_COMPILED:
+            print(f"  {name:46s} (inside the compiled _step_math)")
+            continue
         print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")
     print(f"{'raw step (Backend.step alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")
     if ops is not None:

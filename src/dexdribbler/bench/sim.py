@@ -47,6 +47,7 @@ from dexdribbler.sim.backend import Backend
 from dexdribbler.sim.cpu_backend import default_threads
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import World, WorldCfg
+from dexdribbler.utils.compile import COMPILE_DEFAULT
 from dexdribbler.utils.threads import torch_threads
 
 
@@ -66,6 +67,8 @@ class BenchSimCfg:
         raw: what the raw loop simulates: ``replay`` the full loop's physics calls (same states
             and controls), or ``held`` (carry on with the last controls; the earlier method).
         env_threads: torch threads of the env-side tensor work (1, as in training's rollouts).
+        compile: with ``--task``, compile the env's per-step math as training does
+            (``utils/compile.py``; the compile happens in the warm-up, before the timed blocks).
         json: print one JSON object instead of a table.
     """
 
@@ -79,6 +82,7 @@ class BenchSimCfg:
     task: bool = False
     raw: Literal["replay", "held"] = "replay"
     env_threads: int = 1
+    compile: bool = COMPILE_DEFAULT
     json: bool = False
 
 
@@ -123,7 +127,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         device = "cuda" if cfg.backend == "warp" else "cpu"  # the task's tensors live beside the physics
         env = DribbleEnv(
             DribbleEnvCfg(world=world_cfg), cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads,
-            device=device,
+            device=device, compile_math=cfg.compile,
         )  # fmt: skip
         world = env.world
         actions = [0.5 * torch.randn(cfg.num_envs, env.num_actions, generator=gen).to(device) for _ in range(8)]
@@ -205,6 +209,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "seconds": cfg.seconds,
         "unstable_resets": world.unstable_resets,
         "env_torch_threads": cfg.env_threads,
+        "compiled": bool(cfg.task and env.math_compiled),
         "numpy": np.__version__,
         "settings": asdict(cfg),
     }

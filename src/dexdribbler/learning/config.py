@@ -25,6 +25,7 @@ from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.rewards import RewardCfg
+from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
 METHODS: tuple[str, ...] = ("dexdribbler", "dribblebot_plus", "dribblebot")
@@ -116,6 +117,9 @@ class TrainCfg:
         backend: physics backend: cpu (MuJoCo C on all cores) or warp (MuJoCo Warp on the
             training device's GPU; needs ``--device cuda`` and the ``warp`` extra).
         threads: physics threads (default: all cores).
+        compile: compile the env's per-step math (``utils/compile.py``: the same values up to
+            float rounding, a faster env step; about 30 s at the first step of a fresh machine,
+            a few seconds once Inductor's on-disk cache holds the kernels).
         terrain: training terrain.
         shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``
             (to compare the shaping forms at the same seed and budget).
@@ -144,6 +148,7 @@ class TrainCfg:
     device: str = "cpu"
     backend: Literal["cpu", "warp"] = "cpu"
     threads: int | None = None
+    compile: bool = COMPILE_DEFAULT
     terrain: str = "flat"
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None

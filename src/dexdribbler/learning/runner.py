@@ -115,8 +115,9 @@ class Trainer:
         options = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
         env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **options)
         self.env = DribbleEnv(
-            env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device
-        )
+            env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device,
+            compile_math=cfg.compile,
+        )  # fmt: skip
         self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
         self.run_dir = Path(cfg.log_dir) / cfg.name
         self.iteration = 0

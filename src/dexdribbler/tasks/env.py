@@ -11,6 +11,7 @@ inside ``step``.
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import mujoco
 import numpy as np
@@ -36,7 +37,16 @@ from dexdribbler.tasks.observations import (
     prediction_gains,
     scale_vector,
 )
-from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, read_snapshot, rotate_yaw, rotate_yaw_inverse
+from dexdribbler.tasks.state import (
+    Kinematics,
+    Snapshot,
+    read_kinematics,
+    rotate_yaw,
+    rotate_yaw_inverse,
+    snapshot_fields,
+    snapshot_inputs,
+)
+from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.vectors import planar_norm
 
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
@@ -54,7 +64,11 @@ class DribbleEnv(VecEnv):
         threads: int | None = None,
         device: str = "cpu",
         backend_device: str | None = None,
+        compile_math: bool = False,
     ) -> None:
+        """``compile_math``: run the snapshot, the reward (terms, guidance, shaping) and the
+        observation groups through ``torch.compile`` (``utils/compile.py``; the same values up
+        to float rounding, faster per step, seconds to compile at the first step)."""
         self.cfg = cfg
         self.num_envs = num_envs
         self.device = torch.device(device)
@@ -106,15 +120,19 @@ class DribbleEnv(VecEnv):
         self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
         self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
-        self._term_names: list[str] | None = None
-        self._tracking_term = 0  # column of dribbling_ball_vel among the stacked terms
-        self._term_weights: tuple[torch.Tensor, torch.Tensor] = (torch.zeros(0), torch.zeros(0))
-        self.episode_sums = z(len(R.RewardScales().items()) + 2, n)  # term-major: every term, unshaped, shaped
+        # every reward term in the order of RewardScales (the rows of the stacked terms)
+        self._term_names = [name for name, _ in R.RewardScales().items()]
+        self._tracking_term = self._term_names.index("dribbling_ball_vel")
+        positive_w, negative_w = R.scale_vectors(self._term_names, cfg.rewards.scales, self.dt_s)
+        self._term_weights = (positive_w.to(dev), negative_w.to(dev))
+        self.episode_sums = z(len(self._term_names) + 2, n)  # term-major: every term, unshaped, shaped
         self.extras: dict[str, object] = {}
         self._latest: dict[str, torch.Tensor] = {}
         self._dr_cache_version = -1
         self._dr_cache = torch.zeros(0)
         self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
+        self._step_math = MaybeCompiled(self._step_math_eager, compile_math, "DribbleEnv._step_math")
+        self._observation_math = MaybeCompiled(self._observation_groups, compile_math, "DribbleEnv._observation_groups")
         self.reset_all()
 
     # ------------------------------------------------------------------ setup helpers
@@ -127,6 +145,11 @@ class DribbleEnv(VecEnv):
         base = data.xpos[self.world.index.base_body_id]
         feet = np.array([data.site(s).xpos - base for s in self.robot.foot_sites])
         return torch.tensor(np.sign(feet[:, :2]), dtype=torch.float32)
+
+    @property
+    def math_compiled(self) -> bool:
+        """Whether the per-step math runs compiled (asked for, and no function fell back to eager)."""
+        return all(f.compiled for f in (self._step_math, self._observation_math))
 
     @property
     def unwrapped(self) -> DribbleEnv:
@@ -150,48 +173,31 @@ class DribbleEnv(VecEnv):
         target = self.joint_targets(applied)
         unstable_np = self.world.step(target.to(self.world.device, torch.float64))
         self.episode_length_buf += 1
-        s = read_snapshot(self.world, self.device)
-        self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
-        feet_idx = foot_indices(self.gait_index, cfg.gait)
-        reward, _, guidance = self._reward(s, actions, target, feet_idx)
         unstable = self._none_unstable
         if len(unstable_np):
             unstable = torch.zeros_like(unstable)
             unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
-        causes = {
-            "illegal_contact": T.illegal_contact(
-                s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
-            ),
-            "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
-            "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
-            "unstable": unstable,
-        }
-        failed = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable
-        time_out = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
-        causes["time_out"] = time_out
-        dones = failed | time_out
+        # a new camera frame arrives with the env's frame rate (drawn here: no generator in compiled code)
+        arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
+        fields_now, feet_idx, reward, causes, metrics = self._step_math(
+            snapshot_inputs(self.world, self.device), actions, target, unstable, arrived
+        )
+        s = Snapshot(**fields_now)
+        time_out = causes["time_out"]
+        dones = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable | time_out
         # the last step's buffers become the step before's: swapped, then overwritten
         self.last_last_action, self.last_action = self.last_action, self.last_last_action
         self.last_action.copy_(actions)
         self.last_last_target, self.last_target = self.last_target, self.last_last_target
         self.last_target.copy_(target)
         self.last_joint_vel.copy_(s.joint_vel)
-        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
-        self.episode_sums.add_(torch.cat([guidance["terms"], guidance["unshaped"][None], reward[None]]))
-        self._push_ball_history(s)
-        tracking = guidance["terms"][self._tracking_term].mean() / self.dt_s
-        resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
         resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
         if resample.any():
             ids = resample.nonzero().squeeze(-1)
             self.command_w[ids] = sample_commands(len(ids), cfg.commands, self.generator).to(self.device)
         log = {
             "Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean(),
-            # the task reward over every env step (per s), and what a ball at rest would earn
-            "Metrics/ball_vel_tracking_per_s": tracking,
-            "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
-            "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
-            "Metrics/shaping_factor": guidance["factor"].mean(),
+            **metrics,
             "Metrics/unstable_resets_total": float(self.world.unstable_resets),
         }
         reset_ids = dones.nonzero().squeeze(-1)
@@ -207,6 +213,49 @@ class DribbleEnv(VecEnv):
         obs = self._observations(s, add_to_history=True, feet_idx=feet_idx, started=reset_ids)
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
+
+    def _step_math_eager(
+        self,
+        inputs: tuple,
+        actions: torch.Tensor,
+        target: torch.Tensor,
+        unstable: torch.Tensor,
+        arrived: torch.Tensor,
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The whole-batch tensor work after the physics (the env may compile it): the snapshot
+        (``inputs``: :func:`snapshot_inputs`), the gait clock, the reward with guidance and
+        shaping, the termination causes (``unstable`` from the world; timeouts only where no
+        failure), the episode sums and the ball's lag buffer (``arrived``: camera frames).
+        Returns the snapshot's fields, the feet's gait indices, the reward, the causes and the
+        step's metrics."""
+        cfg = self.cfg
+        values = snapshot_fields(*inputs)
+        s = Snapshot(**values)
+        self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
+        feet_idx = foot_indices(self.gait_index, cfg.gait)
+        reward, stacked, guidance = self._reward(s, actions, target, feet_idx)
+        causes = {
+            "illegal_contact": T.illegal_contact(
+                s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
+            ),
+            "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
+            "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
+            "unstable": unstable,
+        }
+        failed = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable
+        causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
+        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
+        self.episode_sums.add_(torch.cat([stacked, guidance["unshaped"][None], reward[None]]))
+        self._push_ball_history(s, arrived)
+        resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
+        metrics = {
+            # the task reward over every env step (per s), and what a ball at rest would earn
+            "Metrics/ball_vel_tracking_per_s": stacked[self._tracking_term].mean() / self.dt_s,
+            "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
+            "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
+            "Metrics/shaping_factor": guidance["factor"].mean(),
+        }
+        return values, feet_idx, reward, causes, metrics
 
     def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
         """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
@@ -247,12 +296,9 @@ class DribbleEnv(VecEnv):
             "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
             "tracking_lin_vel": R.tracking_lin_vel(self.command_w, s.base_lin_vel_w, rc.body_vel_sigma),
         }
-        if self._term_names is None:
-            self._term_names = list(terms)
-            self._tracking_term = self._term_names.index("dribbling_ball_vel")
-            positive_w, negative_w = R.scale_vectors(self._term_names, rc.scales, self.dt_s)
-            self._term_weights = (positive_w.to(self.device), negative_w.to(self.device))
-        stacked = torch.stack(list(terms.values()))  # (T, N)
+        if set(terms) != set(self._term_names):
+            raise RuntimeError(f"reward terms {sorted(terms)} differ from RewardScales {sorted(self._term_names)}")
+        stacked = torch.stack([terms[name] for name in self._term_names])  # (T, N)
         reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma)
         # dynamic supervision (training only; never an observation)
         self.integral_w.copy_(
@@ -302,11 +348,11 @@ class DribbleEnv(VecEnv):
         return shaped, stacked, guidance
 
     # ------------------------------------------------------------------ observations
-    def _push_ball_history(self, s: Snapshot) -> None:
+    def _push_ball_history(self, s: Snapshot, arrived: torch.Tensor) -> None:
+        """The ball's state now enters the lag buffer; where a camera frame ``arrived``, the
+        observed ball becomes the lagged one."""
         current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)
         self.ball_history_b.copy_(torch.cat([current[:, None], self.ball_history_b[:, :-1]], dim=1))
-        # a new camera frame arrives with the env's frame rate; it shows the lagged ball
-        arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
         lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
         self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
 
@@ -375,25 +421,37 @@ class DribbleEnv(VecEnv):
     ) -> TensorDict:
         """The observation groups; ``started``: the envs whose episodes start now (default:
         those at episode step 0), whose history is filled with this observation."""
-        clip = self.cfg.observations.clip
-        clean = self._step_observation(s, feet_idx)
-        # uniform noise in [-n, n] per value: clean + (2 u - 1) n = (clean - n) + u 2n
-        uniform = torch.from_numpy(self.noise_rng.random(clean.shape, dtype=np.float32)).to(self.device)
-        noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
+        feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
+        uniform = self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32)
+        params = self._dr_params()
+        # always a Kinematics (not the Snapshot subclass): one compiled variant serves both callers
+        kinematics = Kinematics(**{f.name: getattr(s, f.name) for f in fields(Kinematics)})
+        noisy, critic, estimator = self._observation_math(
+            kinematics, feet_idx, torch.from_numpy(uniform).to(self.device), params
+        )
         if add_to_history:
             self.observation_history.push(noisy)
         self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)
-        params = self._dr_params()
-        critic = self._critic(clean, s, params).clamp_(-clip, clip)
         return TensorDict(
             {
                 "policy": self.observation_history.flat(),
                 "critic": critic,
-                "estimator": self._estimator_targets(s, params),
+                "estimator": estimator,
             },
             batch_size=[self.num_envs],
             device=self.device,
         )
+
+    def _observation_groups(
+        self, s: Kinematics, feet_idx: torch.Tensor, uniform: torch.Tensor, params: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(noisy step observation, critic, estimator targets), clipped; ``uniform``: U[0, 1) per
+        value of the step observation, the noise in [-n, n]: clean + (2 u - 1) n = (clean - n) + u 2n."""
+        clip = self.cfg.observations.clip
+        clean = self._step_observation(s, feet_idx)
+        noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
+        critic = self._critic(clean, s, params).clamp_(-clip, clip)
+        return noisy, critic, self._estimator_targets(s, params)
 
     # ------------------------------------------------------------------ resets
     def _start_episodes(self, ids: torch.Tensor) -> None:
@@ -440,7 +498,7 @@ class DribbleEnv(VecEnv):
 
     def _episode_log(self, ids: torch.Tensor, causes: dict[str, torch.Tensor]) -> dict[str, float]:
         seconds = (self.episode_length_buf[ids].float() * self.dt_s).clamp_min(self.dt_s)
-        names = [*(self._term_names or []), "unshaped_reward", "total_reward"]
+        names = [*self._term_names, "unshaped_reward", "total_reward"]
         means = (self.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())

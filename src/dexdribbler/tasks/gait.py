@@ -66,7 +66,14 @@ def desired_contact_states(indices: torch.Tensor, kappa: float) -> torch.Tensor:
     return cdf[0] * (1.0 - cdf[1]) + cdf[2] * (1.0 - cdf[3])
 
 
-@lru_cache(maxsize=64)
 def _constant(values: tuple[float, ...], dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """A small constant tensor, made once per values, dtype and device (read only)."""
+    """A small constant tensor, made once per values, dtype and device (read only); compiled
+    (``utils/compile.py``), a constant of the graph."""
+    if torch.compiler.is_compiling():
+        return torch.tensor(values, dtype=dtype, device=device)
+    return _cached_constant(values, dtype, device)
+
+
+@lru_cache(maxsize=64)
+def _cached_constant(values: tuple[float, ...], dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     return torch.tensor(values, dtype=dtype, device=device)

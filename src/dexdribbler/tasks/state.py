@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
+from dexdribbler.sim.scene import SceneIndex
 from dexdribbler.sim.world import World, quat_rotate_inverse, yaw_from_quat
 from dexdribbler.utils.vectors import vector_norms
 
@@ -57,7 +58,13 @@ class Snapshot(Kinematics):
 
 def rotate_xy(angle: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
     """xy vectors (N, ..., 2) turned by ``angle`` (N,) or (N, 1, ...) rad: x' + i y' = e^(i angle) (x + i y),
-    one complex product (fewer operations than the cos/sin form on the CPU)."""
+    one complex product (fewer operations than the cos/sin form on the CPU, eagerly); compiled
+    (``utils/compile.py``), x' = x cos - y sin, y' = x sin + y cos, which fuses."""
+    if torch.compiler.is_compiling():
+        angle = angle.reshape(*angle.shape, *([1] * (vec_xy.dim() - 1 - angle.dim())))
+        cos, sin = torch.cos(angle), torch.sin(angle)
+        x, y = vec_xy[..., 0], vec_xy[..., 1]
+        return torch.stack([x * cos - y * sin, x * sin + y * cos], dim=-1)
     turn = torch.polar(torch.ones_like(angle), angle)
     turn = turn.reshape(*turn.shape, *([1] * (vec_xy.dim() - 1 - turn.dim())))
     if not vec_xy.is_contiguous() or vec_xy.storage_offset() % 2:  # a complex view needs aligned pairs
@@ -77,28 +84,49 @@ def rotate_yaw(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
 
 def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:
     """Copy the world's state (of ``env_ids``, default all) into a float32 snapshot."""
-    return Snapshot(**_read(world, device, env_ids, sensors=True))
+    return Snapshot(**snapshot_fields(*snapshot_inputs(world, device, env_ids)))
 
 
 def read_kinematics(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Kinematics:
     """The kinematic fields only (qpos and qvel): what envs just reset need, whose sensors still
     hold the last physics step's readings."""
-    return Kinematics(**_read(world, device, env_ids, sensors=False))
+    return Kinematics(**snapshot_fields(*snapshot_inputs(world, device, env_ids, sensors=False)))
 
 
-def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sensors: bool) -> dict[str, torch.Tensor]:
-    """The fields of :class:`Snapshot` (``sensors``) or of :class:`Kinematics`, float32.
-
-    The backend's qpos, qvel and sensors are converted once each; every body-frame vector
-    is rotated by one batched quaternion product.
-    """
-    idx, backend = world.index, world.backend
+def snapshot_inputs(
+    world: World, device: torch.device, env_ids: torch.Tensor | None = None, sensors: bool = True
+) -> tuple:
+    """The arguments of :func:`snapshot_fields` for the rows ``env_ids`` (default all): the
+    backend's arrays, the envs' origin offsets and the terrain height under the base."""
+    backend = world.backend
     rows = slice(None) if env_ids is None else env_ids.cpu()
-    qpos = backend.qpos[rows].to(device=device, dtype=torch.float32)
-    qvel = backend.qvel[rows].to(device=device, dtype=torch.float32)
-    n = qpos.shape[0]
     offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
     offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
+    ground = None if world.terrain_is_flat else world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
+    readings = backend.sensordata[rows, -1] if sensors else None
+    gravity_w = world.gravity_direction_w
+    return (backend.qpos[rows], backend.qvel[rows], readings, offset_t, ground, gravity_w, world.index, device)
+
+
+def snapshot_fields(
+    qpos: torch.Tensor,
+    qvel: torch.Tensor,
+    readings: torch.Tensor | None,
+    offset_t: torch.Tensor | None,
+    ground: torch.Tensor | None,
+    gravity_direction_w: torch.Tensor,
+    idx: SceneIndex,
+    device: torch.device,
+) -> dict[str, torch.Tensor]:
+    """The fields of :class:`Snapshot` (with sensor ``readings``) or of :class:`Kinematics`
+    (without), float32, from the backend's qpos, qvel and last sensor readings (float64, (n, .)),
+    the envs' origin offsets (m, or None where all are zero) and the terrain height under the
+    base (None on flat ground). Pure tensor math (the env may compile it); every body-frame
+    vector is rotated by one batched quaternion product.
+    """
+    qpos = qpos.to(device=device, dtype=torch.float32)
+    qvel = qvel.to(device=device, dtype=torch.float32)
+    n = qpos.shape[0]
 
     def pos(t: torch.Tensor) -> torch.Tensor:
         return t if offset_t is None else t + offset_t
@@ -108,15 +136,14 @@ def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sens
     base_vel = qvel[:, idx.base_qvel][:, :3]
     ball_pos = pos(qpos[:, idx.ball_qpos][:, :3])
     ball_vel = qvel[:, idx.ball_qvel][:, :3]
-    gravity_w = world.gravity_direction_w.to(device=device, dtype=torch.float32).expand(n, 3)
+    gravity_w = gravity_direction_w.to(device=device, dtype=torch.float32).expand(n, 3)
     world_vectors = [base_vel, gravity_w, ball_pos - base_pos, ball_vel]
-    if sensors:
-        readings = backend.sensordata[rows, -1].to(device=device, dtype=torch.float32)
+    if readings is not None:
+        readings = readings.to(device=device, dtype=torch.float32)
         world_vectors += [pos(readings[:, idx.reference_pos]) - base_pos, readings[:, idx.reference_vel]]
     # v_b = R^T v_w for all vectors in one quaternion rotation (faster than bmm on CPU)
     body = quat_rotate_inverse(quat[:, None, :].expand(-1, len(world_vectors), -1), torch.stack(world_vectors, dim=1))
     yaw = yaw_from_quat(quat)
-    ground = None if world.terrain_is_flat else world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
     out = {
         "base_pos_w": base_pos,
         "base_quat_w": quat,
@@ -133,7 +160,7 @@ def _read(world: World, device: torch.device, env_ids: torch.Tensor | None, sens
         "ball_pos_b": body[:, 2],
         "ball_vel_b": body[:, 3],
     }
-    if not sensors:
+    if readings is None:
         return out
     # |v| of foot velocities, foot forces and body contacts: adjacent sensors, one pass
     block = idx.magnitude_block
