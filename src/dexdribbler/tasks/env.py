@@ -11,7 +11,6 @@ inside ``step``.
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 
 import mujoco
 import numpy as np
@@ -66,9 +65,11 @@ class DribbleEnv(VecEnv):
         backend_device: str | None = None,
         compile_math: bool = False,
     ) -> None:
-        """``compile_math``: run the snapshot, the reward (terms, guidance, shaping) and the
-        observation groups through ``torch.compile`` (``utils/compile.py``; the same values up
-        to float rounding, faster per step, seconds to compile at the first step)."""
+        """``compile_math``: run the step's math after the physics (snapshot, reward terms,
+        guidance, shaping, terminations: :meth:`_step_math_eager`) through ``torch.compile``
+        (``utils/compile.py``; the same values up to float rounding, faster per step, seconds to
+        compile at the first step). The observation groups stay eager: mostly concatenations,
+        they were slower compiled (docs/task.md, throughput)."""
         self.cfg = cfg
         self.num_envs = num_envs
         self.device = torch.device(device)
@@ -132,7 +133,6 @@ class DribbleEnv(VecEnv):
         self._dr_cache = torch.zeros(0)
         self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
         self._step_math = MaybeCompiled(self._step_math_eager, compile_math, "DribbleEnv._step_math")
-        self._observation_math = MaybeCompiled(self._observation_groups, compile_math, "DribbleEnv._observation_groups")
         self.reset_all()
 
     # ------------------------------------------------------------------ setup helpers
@@ -149,7 +149,7 @@ class DribbleEnv(VecEnv):
     @property
     def math_compiled(self) -> bool:
         """Whether the per-step math runs compiled (asked for, and no function fell back to eager)."""
-        return all(f.compiled for f in (self._step_math, self._observation_math))
+        return self._step_math.compiled
 
     @property
     def unwrapped(self) -> DribbleEnv:
@@ -422,13 +422,9 @@ class DribbleEnv(VecEnv):
         """The observation groups; ``started``: the envs whose episodes start now (default:
         those at episode step 0), whose history is filled with this observation."""
         feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
-        uniform = self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32)
+        uniform = torch.from_numpy(self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32))
         params = self._dr_params()
-        # always a Kinematics (not the Snapshot subclass): one compiled variant serves both callers
-        kinematics = Kinematics(**{f.name: getattr(s, f.name) for f in fields(Kinematics)})
-        noisy, critic, estimator = self._observation_math(
-            kinematics, feet_idx, torch.from_numpy(uniform).to(self.device), params
-        )
+        noisy, critic, estimator = self._observation_groups(s, feet_idx, uniform.to(self.device), params)
         if add_to_history:
             self.observation_history.push(noisy)
         self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)

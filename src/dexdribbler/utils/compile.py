@@ -1,7 +1,7 @@
 """Optional ``torch.compile`` of the env's per-step tensor math, with a fallback to eager.
 
 The env's step is a few hundred small tensor operations per call (docs/task.md, throughput).
-Compiled, the reward terms, the snapshot and the observation groups become a handful of fused
+Compiled, the snapshot, the reward terms, the guidance and the terminations become a few fused
 kernels with the same values up to float rounding (``tests/tasks/test_compiled.py``). Shapes
 are static (the whole batch), so each function compiles once per process (seconds to tens of
 seconds on a laptop CPU; Inductor keeps its kernels in an on-disk cache for the next run).
