@@ -1,6 +1,6 @@
 """How much the task's own work per step depends on what ran just before it.
 
-    python scripts/cold_step_cost.py [--num-envs 1024] [--threads 2] [--reps 6]
+    python scripts/cold_step_cost.py [--num-envs 1024] [--threads 2] [--reps 6] [--compile]
 
 Steps ``DribbleEnv`` with the benchmark's random actions (one torch thread, inference mode) and
 prints the median time per step spent outside ``World.step`` (the task's own work) when the
@@ -37,8 +37,9 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--reps", type=int, default=6, help="blocks of 10 steps per mode")
+    parser.add_argument("--compile", action="store_true", help="compile the env's step math (as training)")
     args = parser.parse_args()
-    env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads)
+    env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads, compile_math=args.compile)
     backend = env.world.backend
     if not isinstance(backend, CpuBackend):  # pragma: no cover - the script builds a CPU env
         raise SystemExit("this script measures the CPU backend")
