@@ -36,7 +36,7 @@ PARTS = {
     "World.step (physics + world bookkeeping)": (World, "step"),
     "CpuBackend._rollout (the physics alone)": (CpuBackend, "_rollout"),
     "World.reset": (World, "reset"),
-    "DribbleEnv._step_math (reward, terminations)": (DribbleEnv, "_step_math_eager"),
+    "DribbleEnv._after_physics (reward, ends)": (DribbleEnv, "_after_physics"),
     "snapshot_fields": (env_module, "snapshot_fields"),
     "read_kinematics (reset envs)": (env_module, "read_kinematics"),
     "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
@@ -69,13 +69,13 @@ def main() -> None:
         return wrapper
 
     for name, (owner, attr) in PARTS.items():
-        if args.compile and (name in INSIDE_COMPILED or attr == "_step_math_eager"):
+        if args.compile and (name in INSIDE_COMPILED or attr == "_after_physics"):
             continue
         setattr(owner, attr, timed(name, getattr(owner, attr)))
     env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads, compile_math=args.compile)
     if args.compile:  # time the compiled call as a whole
-        name = "DribbleEnv._step_math (reward, terminations)"
-        env._step_math = timed(name, env._step_math)  # type: ignore[method-assign]
+        name = "DribbleEnv._after_physics (reward, ends)"
+        env._after_physics_math = timed(name, env._after_physics_math)  # type: ignore[method-assign]
     gen = torch.Generator().manual_seed(0)
     actions = [0.5 * torch.randn(args.num_envs, env.num_actions, generator=gen) for _ in range(8)]
     with torch_threads(1), torch.inference_mode():
@@ -104,7 +104,7 @@ def main() -> None:
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
     for name in PARTS:
         if args.compile and name in INSIDE_COMPILED:
-            print(f"  {name:46s} (inside the compiled _step_math)")
+            print(f"  {name:46s} (inside the compiled _after_physics)")
             continue
         print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")
     print(f"{'raw step (Backend.step alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")

@@ -66,7 +66,7 @@ class DribbleEnv(VecEnv):
         compile_math: bool = False,
     ) -> None:
         """``compile_math``: run the step's math after the physics (snapshot, reward terms,
-        guidance, shaping, terminations: :meth:`_step_math_eager`) through ``torch.compile``
+        guidance, shaping, terminations: :meth:`_after_physics`) through ``torch.compile``
         (``utils/compile.py``; the same values up to float rounding, faster per step, seconds to
         compile at the first step). The observation groups stay eager: mostly concatenations,
         they were slower compiled (docs/task.md, throughput)."""
@@ -132,7 +132,7 @@ class DribbleEnv(VecEnv):
         self._dr_cache_version = -1
         self._dr_cache = torch.zeros(0)
         self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
-        self._step_math = MaybeCompiled(self._step_math_eager, compile_math, "DribbleEnv._step_math")
+        self._after_physics_math = MaybeCompiled(self._after_physics, compile_math, "DribbleEnv._after_physics")
         self.reset_all()
 
     # ------------------------------------------------------------------ setup helpers
@@ -149,7 +149,7 @@ class DribbleEnv(VecEnv):
     @property
     def math_compiled(self) -> bool:
         """Whether the per-step math runs compiled (asked for, and no function fell back to eager)."""
-        return self._step_math.compiled
+        return self._after_physics_math.compiled
 
     @property
     def unwrapped(self) -> DribbleEnv:
@@ -179,7 +179,7 @@ class DribbleEnv(VecEnv):
             unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
         # a new camera frame arrives with the env's frame rate (drawn here: no generator in compiled code)
         arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
-        fields_now, feet_idx, reward, causes, metrics = self._step_math(
+        fields_now, feet_idx, reward, causes, metrics = self._after_physics_math(
             snapshot_inputs(self.world, self.device), actions, target, unstable, arrived
         )
         s = Snapshot(**fields_now)
@@ -214,7 +214,7 @@ class DribbleEnv(VecEnv):
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
 
-    def _step_math_eager(
+    def _after_physics(
         self,
         inputs: tuple,
         actions: torch.Tensor,
