@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Literal
 
 from dexdribbler.learning.config import PPOCfg, TrainCfg, cpu_ppo
+from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 
 @dataclass
@@ -29,6 +30,7 @@ class BenchTrainCfg:
         device: network device.
         backend: physics backend (cpu or warp; warp needs ``--device cuda``).
         ppo: PPO settings (default: the CPU profile).
+        compile: compile the env's step math, as training does (the compile falls in the warm-up).
         json: print one JSON object.
     """
 
@@ -39,6 +41,7 @@ class BenchTrainCfg:
     device: str = "cpu"
     backend: Literal["cpu", "warp"] = "cpu"
     ppo: PPOCfg = field(default_factory=cpu_ppo)
+    compile: bool = COMPILE_DEFAULT
     json: bool = False
 
 
@@ -51,6 +54,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         train = TrainCfg(
             method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1, threads=cfg.threads,
             device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo, save_interval=10**6,
+            compile=cfg.compile,
         )  # fmt: skip
         trainer = Trainer(train, quiet=True)
         physics = {"s": 0.0}
@@ -70,6 +74,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         start = time.perf_counter()
         rows = trainer.learn()[1:]
         wall = time.perf_counter() - start
+        compiled = trainer.env.math_compiled
         trainer.close()
     steps = cfg.iterations * cfg.num_envs * cfg.ppo.num_steps_per_env
     env_s = sum(r["env_s"] for r in rows)
@@ -82,6 +87,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
             "inference": sum(r["inference_s"] for r in rows) / cfg.iterations,
             "update": sum(r["update_s"] for r in rows) / cfg.iterations,
         },
+        "compiled": compiled,
         "settings": asdict(cfg),
     }
 
