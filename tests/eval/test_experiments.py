@@ -44,7 +44,7 @@ def test_stop_test_fails_the_zero_policy() -> None:
     )
     assert rolling["success_rate"] == 0.0
     assert min(rolling["max_distance_m"]) > 0.5  # the ball rolled away
-    assert rolling["mean_dribbled_m"] > 0.5  # ... forward, by itself
+    assert rolling["mean_ball_forward_m"] > 0.5  # ... forward, by itself
     assert abs(rolling["mean_robot_forward_m"]) < 0.2  # while the robot stood
     resting = run_stop(resolve_policy_spec("zero"), "high", 4, 0, dribble_s=1.0, settle_s=0.5)
     assert resting["success_rate"] == 0.0  # never dribbled

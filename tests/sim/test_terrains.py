@@ -96,3 +96,13 @@ def test_ramp_is_felt_by_ball_and_robot() -> None:
     assert world.ball_vel_w.numpy()[0, 0] == pytest.approx(-accel * 1.0, rel=0.05)
     gravity_w = np.asarray(world.model.opt.gravity)
     assert gravity_w[0] == pytest.approx(-9.81 * math.sin(math.radians(3.0)))
+
+
+@pytest.mark.parametrize("name", available_terrains())
+def test_flat_terrains_are_the_plane_z_0(name: str) -> None:
+    """``Terrain.flat`` (which lets the task skip the height lookup) holds exactly where the
+    surface is z = 0 everywhere with nothing to wrap."""
+    terrain = make_terrain(TerrainCfg(name=name))
+    xy = np.random.default_rng(0).uniform(-5.0, 5.0, size=(2, 200))
+    zero_everywhere = bool(np.all(np.asarray(terrain.height_at(xy[0], xy[1])) == 0.0))
+    assert terrain.flat == (zero_everywhere and terrain.period_m is None)

@@ -134,8 +134,8 @@ def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s
         "time_to_stop_s": time_to_stop.tolist(),
         "mean_time_to_stop_s": float(np.nanmean(time_to_stop)) if np.isfinite(time_to_stop).any() else None,
         "max_distance_m": distance.max(axis=0).tolist(),
-        "dribbled_m": travelled.tolist(),
-        "mean_dribbled_m": float(travelled.mean()),
+        "ball_forward_m": travelled.tolist(),
+        "mean_ball_forward_m": float(travelled.mean()),
         "mean_robot_forward_m": float(walked.mean()),
         "fall_fraction": float(out.fallen.any(axis=0).mean()),
     }

@@ -107,7 +107,7 @@ def circle_report(
 
 def stop_report(specs: list[PolicySpec], terrains: list[str], num_runs: int, seed: int, out: Path) -> dict:
     results = {s.name: {t: run_stop(s, t, num_runs, seed) for t in terrains} for s in specs}
-    rows = [[p, t, r["success_rate"], r["mean_time_to_stop_s"], r["fall_fraction"], r["mean_dribbled_m"],
+    rows = [[p, t, r["success_rate"], r["mean_time_to_stop_s"], r["fall_fraction"], r["mean_ball_forward_m"],
              r["mean_robot_forward_m"]] for p, by in results.items() for t, r in by.items()]  # fmt: skip
     _csv(out / "stop.csv", ["policy", "terrain", "success_rate", "mean_time_to_stop_s", "fall_fraction",
                             "mean_ball_forward_m", "mean_robot_forward_m"], rows)  # fmt: skip

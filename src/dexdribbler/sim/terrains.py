@@ -74,6 +74,7 @@ class Terrain:
         period_m: horizontal period of the surface (None: no wrapping needed).
         add_to: adds assets and geoms to a scene (``asset``, ``worldbody``).
         height_at: surface height (m) at world x, y arrays.
+        flat: the ground is the plane z = 0 everywhere (``height_at`` is 0; no wrapping).
     """
 
     name: str
@@ -83,6 +84,7 @@ class Terrain:
     period_m: float | None
     add_to: Callable[[ET.Element, ET.Element], None]
     height_at: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    flat: bool = False
 
 
 TERRAINS: dict[str, Callable[[TerrainCfg], Terrain]] = {}
@@ -130,7 +132,7 @@ def _flat_height(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def _flat(name: str, drag: tuple[float, float] | None, text: str) -> Callable[[TerrainCfg], Terrain]:
     def factory(cfg: TerrainCfg) -> Terrain:
-        return Terrain(name, text, drag, (0.0, 0.0, -GRAVITY_MPS2), None, _plane(cfg), _flat_height)
+        return Terrain(name, text, drag, (0.0, 0.0, -GRAVITY_MPS2), None, _plane(cfg), _flat_height, flat=True)
 
     return factory
 
@@ -147,7 +149,7 @@ def ramp(cfg: TerrainCfg) -> Terrain:
     a = math.radians(cfg.ramp_deg)
     gravity = (-GRAVITY_MPS2 * math.sin(a), 0.0, -GRAVITY_MPS2 * math.cos(a))
     text = f"{cfg.ramp_deg:g} deg ramp, uphill +x (tilted gravity), C_D over the DR range"
-    return Terrain("ramp", text, None, gravity, None, _plane(cfg), _flat_height)
+    return Terrain("ramp", text, None, gravity, None, _plane(cfg), _flat_height, flat=True)
 
 
 def gravel_lattice(cfg: TerrainCfg) -> np.ndarray:

@@ -175,7 +175,7 @@ class World:
     @property
     def terrain_is_flat(self) -> bool:
         """The ground is the plane z = 0 everywhere (no height field, no periodic shape)."""
-        return self.terrain.period_m is None and self.terrain.name != "gravel"
+        return self.terrain.flat
 
     @property
     def ground_height_at_base(self) -> torch.Tensor:
