@@ -48,6 +48,7 @@ from dexdribbler.tasks.state import (
 from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.vectors import planar_norm
 
+Tensors = dict[str, torch.Tensor]
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
 
 
@@ -179,12 +180,11 @@ class DribbleEnv(VecEnv):
             unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
         # a new camera frame arrives with the env's frame rate (drawn here: no generator in compiled code)
         arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
-        fields_now, feet_idx, reward, causes, metrics = self._after_physics_math(
+        fields_now, feet_idx, reward, dones, causes, metrics = self._after_physics_math(
             snapshot_inputs(self.world, self.device), actions, target, unstable, arrived
         )
         s = Snapshot(**fields_now)
         time_out = causes["time_out"]
-        dones = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable | time_out
         # the last step's buffers become the step before's: swapped, then overwritten
         self.last_last_action, self.last_action = self.last_action, self.last_last_action
         self.last_action.copy_(actions)
@@ -221,13 +221,13 @@ class DribbleEnv(VecEnv):
         target: torch.Tensor,
         unstable: torch.Tensor,
         arrived: torch.Tensor,
-    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    ) -> tuple[Tensors, torch.Tensor, torch.Tensor, torch.Tensor, Tensors, Tensors]:
         """The whole-batch tensor work after the physics (the env may compile it): the snapshot
         (``inputs``: :func:`snapshot_inputs`), the gait clock, the reward with guidance and
         shaping, the termination causes (``unstable`` from the world; timeouts only where no
         failure), the episode sums and the ball's lag buffer (``arrived``: camera frames).
-        Returns the snapshot's fields, the feet's gait indices, the reward, the causes and the
-        step's metrics."""
+        Returns the snapshot's fields, the feet's gait indices, the reward, the episode ends, the
+        causes and the step's metrics."""
         cfg = self.cfg
         values = snapshot_fields(*inputs)
         s = Snapshot(**values)
@@ -255,7 +255,7 @@ class DribbleEnv(VecEnv):
             "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
             "Metrics/shaping_factor": guidance["factor"].mean(),
         }
-        return values, feet_idx, reward, causes, metrics
+        return values, feet_idx, reward, failed | causes["time_out"], causes, metrics
 
     def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
         """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
