@@ -31,6 +31,7 @@ Env-side torch math runs on one intra-op thread (``utils.threads``), as during r
 ``full_step_ms`` splits into ``world_step_ms`` (inside ``World.step``) and
 ``outside_world_step_ms`` (the task's own work, or the state read-out without ``--task``);
 the copies that record the full loop's physics calls for the replay are not counted.
+``warmup_s``: the three untimed steps before the blocks (with ``--task --compile``, the compile).
 """
 
 from __future__ import annotations
@@ -168,8 +169,10 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
 
     # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
     with torch_threads(cfg.env_threads), torch.inference_mode():
-        for i in range(3):  # warm-up: buffers, first contacts
+        warmup_start = time.perf_counter()
+        for i in range(3):  # warm-up: buffers, first contacts, the compile of the task's math
             full_step(i)
+        warmup_s = time.perf_counter() - warmup_start
         recorder.calls.clear()
         in_world["s"] = 0.0
         for _ in range(cfg.blocks):
@@ -199,6 +202,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "full_step_ms": 1e3 * full_time["s"] / full_time["steps"],
         "world_step_ms": 1e3 * in_world["s"] / full_time["steps"],
         "outside_world_step_ms": 1e3 * (full_time["s"] - in_world["s"]) / full_time["steps"],
+        "warmup_s": warmup_s,
         "num_envs": cfg.num_envs,
         "threads": threads,
         "substeps": substeps,

@@ -118,7 +118,7 @@ class TrainCfg:
             training device's GPU; needs ``--device cuda`` and the ``warp`` extra).
         threads: physics threads (default: all cores).
         compile: compile the env's per-step math (``utils/compile.py``: the same values up to
-            float rounding, a faster env step; about 30 s at the first step of a fresh machine,
+            float rounding, a faster env step; about 20 s at the first step of a fresh machine,
             a few seconds once Inductor's on-disk cache holds the kernels).
         terrain: training terrain.
         shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``

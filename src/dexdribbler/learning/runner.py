@@ -217,7 +217,7 @@ class Trainer:
         stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
         start_it, start_time = self.iteration, time.time()
         if cfg.compile and not self.quiet:
-            print("compiling the env's step math at the first step (about 30 s on a fresh machine)", flush=True)
+            print("compiling the env's step math at the first step (about 20 s on a fresh machine)", flush=True)
         steps_per_it = (
             cfg.ppo.num_steps_per_env * cfg.num_envs * (self.multi_gpu["world_size"] if self.multi_gpu else 1)
         )
