@@ -30,6 +30,7 @@ import torch
 
 import dexdribbler.tasks.config as config_new
 import dexdribbler.tasks.env as env_new
+from dexdribbler.bench.sim import task_actions
 from dexdribbler.utils.threads import torch_threads
 
 
@@ -74,7 +75,7 @@ def main() -> None:
 
             env.world.step = timed
         gen = torch.Generator().manual_seed(0)
-        actions = [0.5 * torch.randn(args.num_envs, 12, generator=gen) for _ in range(8)]
+        actions = task_actions(args.num_envs, envs["this"].num_actions, gen)
         with torch_threads(1), torch.inference_mode():
             for i in range(args.steps + 10):
                 for name in ("base", "this") if i % 2 else ("this", "base"):

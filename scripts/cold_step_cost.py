@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from dexdribbler.bench.sim import task_actions
 from dexdribbler.sim.cpu_backend import CpuBackend
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
@@ -70,7 +71,7 @@ def main() -> None:
 
     env.world.step = timed_world_step  # type: ignore[method-assign]
     gen = torch.Generator().manual_seed(0)
-    actions = [0.5 * torch.randn(args.num_envs, env.num_actions, generator=gen) for _ in range(8)]
+    actions = task_actions(args.num_envs, env.num_actions, gen)
     outside: dict[str, list[float]] = {name: [] for name in modes}
     with torch_threads(1), torch.inference_mode():
         for i in range(10):  # warm-up

@@ -25,6 +25,7 @@ from typing import Any
 import torch
 
 import dexdribbler.tasks.env as env_module
+from dexdribbler.bench.sim import task_actions
 from dexdribbler.sim.cpu_backend import CpuBackend
 from dexdribbler.sim.world import World
 from dexdribbler.tasks.config import DribbleEnvCfg
@@ -77,7 +78,7 @@ def main() -> None:
         name = "DribbleEnv._after_physics (reward, ends)"
         env._after_physics_math = timed(name, env._after_physics_math)  # type: ignore[method-assign]
     gen = torch.Generator().manual_seed(0)
-    actions = [0.5 * torch.randn(args.num_envs, env.num_actions, generator=gen) for _ in range(8)]
+    actions = task_actions(args.num_envs, env.num_actions, gen)
     with torch_threads(1), torch.inference_mode():
         for i in range(5):  # warm-up
             env.step(actions[i % 8])

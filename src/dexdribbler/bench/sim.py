@@ -87,6 +87,14 @@ class BenchSimCfg:
     json: bool = False
 
 
+def task_actions(
+    num_envs: int, num_actions: int, generator: torch.Generator, device: torch.device | str = "cpu", count: int = 8
+) -> list[torch.Tensor]:
+    """The task benchmark's policy-like actions: ``count`` batches of 0.5 N(0, 1), stepped in turn
+    (also what the profiling scripts step)."""
+    return [0.5 * torch.randn(num_envs, num_actions, generator=generator).to(device) for _ in range(count)]
+
+
 def read_state(world: World) -> list[torch.Tensor]:
     """What a task reads from the world every step."""
     return [
@@ -131,7 +139,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
             device=device, compile_math=cfg.compile,
         )  # fmt: skip
         world = env.world
-        actions = [0.5 * torch.randn(cfg.num_envs, env.num_actions, generator=gen).to(device) for _ in range(8)]
+        actions = task_actions(cfg.num_envs, env.num_actions, gen, device)
     else:
         world = World(world_cfg, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads)
     substeps = world.cfg.physics.substeps
