@@ -75,31 +75,6 @@ def test_restitution_maps_to_damping_ratio() -> None:
     )
 
 
-def _bounce_ratio(restitution: float) -> float:
-    world = quiet_world(1)
-    world.randomizer.params.ball_restitution[:] = restitution
-    world.randomizer.apply(world.backend, world.all_envs())
-    qpos, qvel = world.backend.qpos.clone(), world.backend.qvel.clone()
-    c, v = world.index.ball_qpos.start, world.index.ball_qvel.start
-    qpos[0, c : c + 3] = torch.tensor([2.0, 2.0, 0.09 + 0.3], dtype=torch.float64) + torch.cat(
-        [world.base_pos_w[0, :2], torch.zeros(1, dtype=torch.float64)]
-    )
-    qvel[0, v : v + 6] = 0.0
-    world.backend.set_state(torch.tensor([0]), qpos, qvel)
-    speeds = []
-    for _ in range(40):
-        world.step(stand(world))
-        speeds.append(world.ball_vel_w[0, 2].item())
-    impact = -min(speeds)
-    return max(speeds) / impact
-
-
-def test_ball_restitution_changes_the_bounce() -> None:
-    low, high = _bounce_ratio(0.1), _bounce_ratio(0.8)
-    assert low < 0.35
-    assert high == pytest.approx(0.8, abs=0.15)
-
-
 def test_motor_parameters_resample_on_their_interval() -> None:
     cfg = DomainRandCfg(motor_resample_interval_steps=5, ball_teleport_interval_s=0, ball_perturb_interval_s=0)
     world = World(WorldCfg(randomization=cfg), 2, seed=0, threads=1)

@@ -18,6 +18,15 @@ import torch
 
 FieldIndex = int | slice | tuple[int | slice | Sequence[int] | np.ndarray, ...] | np.ndarray
 
+CONST_SOURCE_FIELDS: frozenset[str] = frozenset(
+    {"body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature", "qpos0"}
+)
+"""Model fields from which MuJoCo's compiler derives others (``mj_setConst``: ``body_subtreemass``,
+``dof_M0``, ``dof_invweight0``, ``body_invweight0``, ...). After a write to any of them a backend
+recomputes the derived fields of the written envs, so that each env's model is the one its
+parameters would compile to (contact softness is scaled by the inverse weights: left at the
+nominal values, a heavier ball slips instead of rolling)."""
+
 
 class Backend(ABC):
     """Batched physics over ``num_envs`` copies of one model.
@@ -66,7 +75,8 @@ class Backend(ABC):
     def set_model_field(self, name: str, env_ids: torch.Tensor, index: FieldIndex, values: np.ndarray) -> None:
         """Set ``model.<name>[index]`` of each env in ``env_ids`` to ``values[i]``.
 
-        ``values`` has shape (len(env_ids), *model.<name>[index].shape).
+        ``values`` has shape (len(env_ids), *model.<name>[index].shape). A write to one of
+        :data:`CONST_SOURCE_FIELDS` also recomputes the fields derived from it.
         """
 
     def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:

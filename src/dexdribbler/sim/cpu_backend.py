@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from mujoco import rollout
 
-from dexdribbler.sim.backend import Backend, FieldIndex
+from dexdribbler.sim.backend import CONST_SOURCE_FIELDS, Backend, FieldIndex
 from dexdribbler.sim.model_writes import FlatModelWriter
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -113,6 +113,8 @@ class CpuBackend(Backend):
         views = self._field_views(name)
         for value, env in zip(values, ids, strict=True):
             views[env][index] = value
+        if name in CONST_SOURCE_FIELDS:
+            self._set_const(ids)
 
     def set_model_fields(self, env_ids: torch.Tensor, updates: Sequence[tuple[str, FieldIndex, np.ndarray]]) -> None:
         """One fancy assignment per env for all float64 fields (``sim/model_writes.py``); other
@@ -126,8 +128,17 @@ class CpuBackend(Backend):
             (batched if self._writer.supports(update[0]) else single).append(update)
         if batched:
             self._writer.write(ids, batched)
+            if any(name in CONST_SOURCE_FIELDS for name, _, _ in batched):
+                self._set_const(ids)
         for name, index, values in single:
             self.set_model_field(name, env_ids, index, values)
+
+    def _set_const(self, ids: np.ndarray) -> None:
+        """``mj_setConst`` on the models of ``ids`` (about 30 us an env; the scratch data of the
+        first thread, which the next rollout overwrites)."""
+        data = self._datas[0]
+        for env in ids:
+            mujoco.mj_setConst(self.models[env], data)
 
     def _field_views(self, name: str) -> list[np.ndarray]:
         """Every env's array ``name`` (views into the models' memory, which lives as long as

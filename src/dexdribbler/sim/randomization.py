@@ -6,7 +6,8 @@ follow the released code (see ``docs/simulation.md``). Sampled values live in
 the estimator can read them; :func:`apply_params` writes them into the backend's per-env
 models.
 
-Restitution. A MuJoCo contact is a spring-damper; with the direct form
+Restitution (see also ``sim/restitution.py``, which decides when a contact carries it). A
+MuJoCo contact is a spring-damper; with the direct form
 ``solref = (-k, -b)`` its stiffness and damping are set independently. A linear
 spring-damper released at contact separates with restitution e = exp(-zeta pi / sqrt(1 -
 zeta^2)), zeta = b / (2 sqrt(k)), so zeta(e) = -ln e / sqrt(pi^2 + ln^2 e); e = 0 gives
@@ -67,6 +68,10 @@ class DomainRandCfg:
         ball_perturb_interval_s: mean interval between ball velocity kicks (ours: 7 s).
         restitution_timeconst_s: contact time constant used with the restitution damping.
         max_restitution: restitution clip for the physics (see module docstring).
+        ground_restitution: the terrain's own restitution, averaged with a foot's or the
+            ball's (PhysX's default combine; the released terrain: 0).
+        bounce_threshold_mps: impacts slower than this do not bounce (PhysX's bounce
+            threshold; legged_gym and walk-these-ways: 0.5 m/s).
     """
 
     enabled: bool = True
@@ -91,6 +96,8 @@ class DomainRandCfg:
     ball_perturb_interval_s: float = 7.0
     restitution_timeconst_s: float = 0.02
     max_restitution: float = 0.95
+    ground_restitution: float = 0.0
+    bounce_threshold_mps: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -101,6 +108,17 @@ class DomainRandCfg:
             raise ValueError(f"motor_resample_interval_steps must be >= 1, got {self.motor_resample_interval_steps}")
         if not 0.0 <= self.max_restitution < 1.0:
             raise ValueError(f"max_restitution must be in [0, 1), got {self.max_restitution}")
+        physical = {"foot_friction": "> 0", "ball_mass_kg": "> 0", "foot_restitution": ">= 0",
+                    "ball_restitution": ">= 0", "motor_stiffness_scale": "> 0", "motor_damping_scale": ">= 0"}  # fmt: skip
+        for name, allowed in physical.items():
+            low = getattr(self, name)[0]
+            if (low <= 0) if allowed == "> 0" else (low < 0):
+                raise ValueError(f"domain randomisation range {name}={getattr(self, name)}: values must be {allowed}")
+        if self.bounce_threshold_mps < 0 or self.ground_restitution < 0:
+            raise ValueError(
+                f"bounce_threshold_mps={self.bounce_threshold_mps} and ground_restitution={self.ground_restitution} "
+                "must be >= 0"
+            )
 
 
 NOMINAL = {
@@ -373,24 +391,27 @@ class DomainRandomizer:
         dofs = np.arange(self.index.ball_qvel.start, self.index.ball_qvel.start + 2)
         return [("dof_damping", dofs, np.repeat(damping[:, None], 2, axis=1))]
 
+    def check_robot(self, trunk_mass_kg: float) -> None:
+        """Reject a payload range that would make the trunk's mass <= 0."""
+        if trunk_mass_kg + self.cfg.payload_kg[0] <= 0:
+            raise ValueError(
+                f"domain randomisation range payload_kg={self.cfg.payload_kg}: the trunk ({trunk_mass_kg:.3f} kg) "
+                f"would weigh <= 0; allowed: low > {-trunk_mass_kg:.3f}"
+            )
+
     def apply(self, backend: Backend, env_ids: np.ndarray) -> None:
-        """Write the sampled parameters of ``env_ids`` into the backend's models."""
-        p, idx, cfg, model = self.params, self.index, self.cfg, backend.model
-        base, ball_id, ball_geom = idx.base_body_id, idx.ball_body_id, idx.ball_geom_id
+        """Write the sampled parameters of ``env_ids`` into the backend's models (restitution
+        reaches the contacts through ``sim/restitution.py``)."""
+        p, idx, model = self.params, self.index, backend.model
+        base, ball_id = idx.base_body_id, idx.ball_body_id
         mass = p.ball_mass_kg[env_ids, 0]
         inertia = inertia_ratio(self.ball) * mass * self.ball.radius_m**2
-        tc, e_max = cfg.restitution_timeconst_s, cfg.max_restitution
-        # feet and ball in one solref computation: (n, feet + 1, 2)
-        restitution = np.concatenate([p.foot_restitution[env_ids], p.ball_restitution[env_ids]], axis=1)
-        solref = restitution_solref(restitution, tc, e_max)
         updates = [
             ("body_mass", base, model.body_mass[base] + p.payload_kg[env_ids, 0]),
             ("body_ipos", base, model.body_ipos[base] + p.com_displacement_m[env_ids]),
             ("geom_friction", (idx.foot_geom_ids, 0), p.foot_friction[env_ids]),
-            ("geom_solref", idx.foot_geom_ids, solref[:, :-1]),
             ("body_mass", ball_id, mass),
             ("body_inertia", ball_id, np.repeat(inertia[:, None], 3, axis=1)),
-            ("geom_solref", ball_geom, solref[:, -1]),
             *self._motor_updates(env_ids),
             *self._drag_updates(env_ids),
         ]

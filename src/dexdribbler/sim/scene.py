@@ -29,6 +29,9 @@ class PhysicsCfg:
         ls_iterations: line-search iterations.
         integrator: MuJoCo integrator name.
         cone: friction cone (pyramidal is faster, elliptic more exact).
+        noslip_iterations: MuJoCo's no-slip post-solver passes. Soft contacts let a loaded
+            foot creep: a standing Go1 slid 34 mm and sank 12 mm in 8 s without it, 0.7 mm and
+            0 mm with 2 passes (``docs/simulation.md``, contact settings).
     """
 
     timestep_s: float = 0.005
@@ -37,12 +40,15 @@ class PhysicsCfg:
     ls_iterations: int = 10
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
+    noslip_iterations: int = 2
 
     def __post_init__(self) -> None:
         if self.timestep_s <= 0:
             raise ValueError(f"timestep_s must be > 0, got {self.timestep_s}")
         if self.substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if self.noslip_iterations < 0:
+            raise ValueError(f"noslip_iterations must be >= 0, got {self.noslip_iterations}")
 
     @property
     def control_dt_s(self) -> float:
@@ -62,6 +68,7 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
     ET.SubElement(
         root, "option", timestep=f"{physics.timestep_s:g}", integrator=physics.integrator,
         cone=physics.cone, iterations=str(physics.iterations), ls_iterations=str(physics.ls_iterations),
+        noslip_iterations=str(physics.noslip_iterations),
         gravity=" ".join(f"{g:.9g}" for g in terrain.gravity_mps2),
     )  # fmt: skip
     visual = ET.SubElement(root, "visual")
@@ -98,6 +105,7 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
         ET.SubElement(sensor, "actuatorfrc", name=f"{name}_torque", actuator=name.removesuffix("_joint"))
     ET.SubElement(sensor, "gyro", name="imu_gyro", site=robot.imu_site)
     ET.SubElement(sensor, "accelerometer", name="imu_acc", site=robot.imu_site)
+    ET.SubElement(sensor, "contact", name="ball_contact", geom1="ball", num="1", data="found")
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 
@@ -140,6 +148,8 @@ class SceneIndex:
     joint_torque: slice
     imu_gyro: slice
     imu_acc: slice
+    ball_contact: slice
+    """Number of contacts of the ball (any geom), one value."""
     floor_geom_id: int
 
 
@@ -211,5 +221,6 @@ def index_scene(model: mujoco.MjModel, robot: RobotSpec) -> SceneIndex:
         joint_torque=_sensor_block(model, [f"{n}_torque" for n in robot.joint_names]),
         imu_gyro=_sensor_block(model, ["imu_gyro"]),
         imu_acc=_sensor_block(model, ["imu_acc"]),
+        ball_contact=_sensor_block(model, ["ball_contact"]),
         floor_geom_id=obj(mujoco.mjtObj.mjOBJ_GEOM, "floor"),
     )

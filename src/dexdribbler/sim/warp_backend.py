@@ -39,7 +39,7 @@ except ImportError as exc:  # pragma: no cover - exercised without the extra ins
         f"(mujoco-warp and warp-lang); import failed with: {exc}"
     ) from exc
 
-from dexdribbler.sim.backend import Backend, FieldIndex
+from dexdribbler.sim.backend import CONST_SOURCE_FIELDS, Backend, FieldIndex
 
 RANDOMIZED_FIELDS: tuple[str, ...] = (
     "body_mass",
@@ -52,6 +52,9 @@ RANDOMIZED_FIELDS: tuple[str, ...] = (
     "dof_damping",
 )
 """Model fields with one row per world (everything ``DomainRandomizer`` writes)."""
+
+DERIVED_FIELDS: tuple[str, ...] = ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0")
+"""Fields ``mujoco_warp.set_const`` derives from the mass fields: one row per world too."""
 
 FATAL_OVERFLOWS = int(
     mjw.OverflowType.NEFC
@@ -122,9 +125,10 @@ class WarpBackend(Backend):
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         with wp.ScopedDevice(self.wp_device):
-            self.m = mjw.put_model(model, batch_sizes=dict.fromkeys(RANDOMIZED_FIELDS, num_envs))
+            batched = dict.fromkeys(RANDOMIZED_FIELDS + DERIVED_FIELDS, num_envs)
+            self.m = mjw.put_model(model, batch_sizes=batched)
             self.d = mjw.put_data(model, data, nworld=num_envs, nconmax=cfg.nconmax, njmax=cfg.njmax)
-        self.fields = {name: wp.to_torch(getattr(self.m, name)) for name in RANDOMIZED_FIELDS}
+        self.fields = {name: wp.to_torch(getattr(self.m, name)) for name in RANDOMIZED_FIELDS + DERIVED_FIELDS}
         self._qpos = wp.to_torch(self.d.qpos)
         self._qvel = wp.to_torch(self.d.qvel)
         self._time = wp.to_torch(self.d.time)
@@ -211,6 +215,10 @@ class WarpBackend(Backend):
             rows[name][(slice(None), *self._index(index, self.device))] = value
         for name, block in rows.items():
             self.fields[name][ids] = block
+        if CONST_SOURCE_FIELDS.intersection(rows):
+            # every world at once (the others recompute to the values they have)
+            with wp.ScopedDevice(self.wp_device):
+                mjw.set_const(self.m, self.d)
 
     def get_model_field(self, name: str, env_id: int) -> np.ndarray:
         if name in self.fields:

@@ -9,6 +9,7 @@ unstable envs, and reads the state out as torch tensors in named frames (``_w`` 
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -18,7 +19,8 @@ import torch
 
 from dexdribbler.sim.backend import Backend, make_backend
 from dexdribbler.sim.ball import BallCfg
-from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer
+from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer, restitution_solref
+from dexdribbler.sim.restitution import BounceSwitch
 from dexdribbler.sim.robots import RobotSpec, get_robot
 from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
 from dexdribbler.sim.terrains import Terrain, TerrainCfg, make_terrain
@@ -60,6 +62,26 @@ def compile_scene(cfg: WorldCfg) -> tuple[RobotSpec, Terrain, mujoco.MjModel, Sc
     return robot, terrain, model, index_scene(model, robot)
 
 
+def settled_standing(
+    model: mujoco.MjModel, robot: RobotSpec, index: SceneIndex, ground_m: float, seconds: float = 1.5
+) -> tuple[float, np.ndarray]:
+    """(trunk height in m, joint positions (joints,)) of the nominal robot after standing
+    ``seconds`` at its default pose with its PD gains at the origin (ground height ``ground_m``), ball out of reach,
+    contacts critically damped as at rest (``sim/restitution.py``). About 10 ms, once per world."""
+    m = copy.copy(model)
+    m.opt.gravity[:] = (0.0, 0.0, -float(np.linalg.norm(model.opt.gravity)))
+    m.geom_solref[np.append(index.foot_geom_ids, index.ball_geom_id)] = restitution_solref(np.zeros(1), 0.02, 0.95)
+    data = mujoco.MjData(m)
+    b, c = index.base_qpos.start, index.ball_qpos.start
+    data.qpos[b + 2] = robot.init_base_height_m + ground_m + 0.01
+    data.qpos[index.joint_qpos] = robot.default_joint_pos_rad
+    data.qpos[c : c + 3] = (5.0, 5.0, 1.0)
+    data.ctrl[:] = robot.default_joint_pos_rad
+    for _ in range(round(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, data)
+    return float(data.qpos[b + 2] - ground_m), np.array(data.qpos[index.joint_qpos])
+
+
 def quat_rotate_inverse(quat_wxyz: torch.Tensor, vec_w: torch.Tensor) -> torch.Tensor:
     """Rotate world vectors into the frame of unit quaternions (w, x, y, z): R^T v."""
     w, xyz = quat_wxyz[..., :1], quat_wxyz[..., 1:]
@@ -94,6 +116,14 @@ class World:
         self.randomizer = DomainRandomizer(
             cfg.randomization, self.robot, cfg.ball, self.index, num_envs, self.terrain.drag_range, self.rng
         )
+        self.randomizer.check_robot(float(self.model.body_mass[self.index.base_body_id]))
+        self.bounce = BounceSwitch(cfg.randomization, self.randomizer.params, self.index, num_envs, self.device)
+        """When each foot's and the ball's contact carries its restitution (``sim/restitution.py``)."""
+        self.standing_base_height_m, self._standing_joint_pos = settled_standing(
+            self.model, self.robot, self.index, float(self.terrain.height_at(np.zeros(1), np.zeros(1))[0])
+        )
+        """Trunk height (m) over flat ground at which the nominal robot stands still at its default
+        pose with its PD gains; resets start there (no drop)."""
         self.control_dt_s = cfg.physics.control_dt_s
         self.step_count = np.zeros(num_envs, dtype=np.int64)
         """Control steps since each env's last reset."""
@@ -218,6 +248,7 @@ class World:
             return
         self.randomizer.sample(ids)
         self.randomizer.apply(self.backend, ids)
+        self.bounce.reset(self.backend, ids)
         self.step_count[ids] = 0
         self.origin_offset_w[ids] = 0.0
         self._sync_offset()
@@ -235,9 +266,9 @@ class World:
         ground = self.terrain.height_at(base_xy[:, 0], base_xy[:, 1])
         b = idx.base_qpos.start
         qpos[:, b : b + 2] = base_xy
-        qpos[:, b + 2] = self.robot.init_base_height_m + ground + 0.01
+        qpos[:, b + 2] = self.standing_base_height_m + ground
         qpos[:, b + 3 : b + 7] = _level_quat(yaw)
-        qpos[:, idx.joint_qpos] = self._default_qpos.numpy()
+        qpos[:, idx.joint_qpos] = self._standing_joint_pos
         offset = rng.uniform(-ball.init_offset_range_m, ball.init_offset_range_m, size=(n, 2))
         inside = (np.abs(offset[:, 0]) < 0.3 + ball.radius_m) & (np.abs(offset[:, 1]) < 0.15 + ball.radius_m)
         offset[inside, 0] = np.where(offset[inside, 0] >= 0, 1.0, -1.0) * (0.3 + ball.radius_m)
@@ -291,6 +322,7 @@ class World:
         expected_time = self.backend.sim_time + self.cfg.physics.substeps * self.cfg.physics.timestep_s
         self.backend.step(self.actuator_targets(joint_targets_rad), self.cfg.physics.substeps)
         self.step_count += 1
+        self._switch_bounces()
         bad = self._unstable(expected_time)
         if len(bad):
             self.unstable_resets += len(bad)
@@ -305,6 +337,15 @@ class World:
         (released code), float64 on the backend's device."""
         calibration = torch.from_numpy(self.randomizer.params.joint_calibration_rad).to(self.device)
         return joint_targets_rad.to(self.device, torch.float64) + calibration
+
+    def _switch_bounces(self) -> None:
+        """Feet and ball: vertical velocity and contact after the step, to :attr:`bounce`."""
+        sensors = self.backend.sensordata[:, -1]
+        feet = sensors[:, self.index.foot_vel].reshape(self.num_envs, -1, 3)[:, :, 2]
+        vz_w = torch.cat([feet, self.ball_vel_w[:, 2:3]], dim=1)
+        force = sensors[:, self.index.foot_force].reshape(self.num_envs, -1, 3).abs().sum(dim=2)
+        in_contact = torch.cat([force, sensors[:, self.index.ball_contact]], dim=1) > 0
+        self.bounce.update(self.backend, vz_w, in_contact)
 
     def _unstable(self, expected_time: torch.Tensor) -> np.ndarray:
         b = self.backend

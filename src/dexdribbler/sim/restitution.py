@@ -1,0 +1,77 @@
+"""Restitution as an impact property: PhysX's bounce threshold on MuJoCo's soft contacts.
+
+The paper randomises robot-terrain restitution in [0, 2] (the released code U[0, 1.3] per
+foot, and ball restitution U[0, 1]) in Isaac Gym. There, PhysX combines the two shapes'
+coefficients (default: their average; the released terrain has restitution 0) and applies
+restitution only to impacts faster than a bounce-threshold velocity (legged_gym and
+walk-these-ways: 0.5 m/s): a resting or walking foot does not bounce.
+
+A MuJoCo contact is a spring-damper whose damping sets the restitution at every speed
+(``sim/randomization.py``: e -> damping ratio zeta). An under-damped foot contact held by
+the PD joints chatters and skates: at e = 0.1 and friction 0.1 a standing Go1 slides 27 cm
+in 8 s, at e >= 0.95 every env slides over a metre. So this module switches each foot's and
+the ball's contact damping per control step, as PhysX's threshold does:
+
+    bouncy <- (v_z < -v_threshold) or (bouncy and in contact)
+
+a body approaching the ground faster than the threshold gets the damping of its combined
+restitution e_c = min((e_body + e_ground) / 2, e_max) until it leaves contact; otherwise its
+contact is critically damped (e = 0). A drop at 1 m/s rebounds at about e_c times it; a foot
+that lands slower than the threshold, or stands, does not bounce.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dexdribbler.sim.backend import Backend
+from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_solref
+from dexdribbler.sim.scene import SceneIndex
+
+
+def combined_restitution(e_body: np.ndarray, cfg: DomainRandCfg) -> np.ndarray:
+    """e_c = min((e_body + e_ground) / 2, e_max): PhysX's default average combine, clipped to
+    what a passive MuJoCo contact can return (``DomainRandCfg.max_restitution``)."""
+    return np.minimum(0.5 * (np.asarray(e_body) + cfg.ground_restitution), cfg.max_restitution)
+
+
+class BounceSwitch:
+    """Per env, per foot and for the ball: whether its contact currently carries its restitution.
+
+    Attributes:
+        bouncy: (N, feet + 1) bool on the backend's device, the ball last.
+        switches: contact-damping changes written since construction (a count for the docs).
+    """
+
+    def __init__(self, cfg: DomainRandCfg, params: DRParams, index: SceneIndex, num_envs: int, device: torch.device):
+        self.cfg = cfg
+        self.params = params
+        self.index = index
+        self.geoms = np.append(index.foot_geom_ids, index.ball_geom_id)
+        self.bouncy = torch.zeros(num_envs, len(self.geoms), dtype=torch.bool, device=device)
+        self.switches = 0
+
+    def _write(self, backend: Backend, env_ids: np.ndarray) -> None:
+        e_body = np.concatenate([self.params.foot_restitution[env_ids], self.params.ball_restitution[env_ids]], axis=1)
+        bouncy = self.bouncy[torch.as_tensor(env_ids, device=self.bouncy.device)].cpu().numpy()
+        e = np.where(bouncy, combined_restitution(e_body, self.cfg), 0.0)
+        solref = restitution_solref(e, self.cfg.restitution_timeconst_s, self.cfg.max_restitution)
+        backend.set_model_fields(torch.as_tensor(env_ids), [("geom_solref", self.geoms, solref)])
+
+    def reset(self, backend: Backend, env_ids: np.ndarray) -> None:
+        """Critically damped contacts for ``env_ids`` (after a reset or a DR write)."""
+        self.bouncy[torch.as_tensor(env_ids, device=self.bouncy.device)] = False
+        self._write(backend, env_ids)
+
+    def update(self, backend: Backend, vz_w: torch.Tensor, in_contact: torch.Tensor) -> None:
+        """Switch after a control step. ``vz_w`` (N, feet + 1): vertical velocities (m/s) of the
+        feet and the ball; ``in_contact`` (N, feet + 1) bool."""
+        new = (vz_w < -self.cfg.bounce_threshold_mps) | (self.bouncy & in_contact)
+        changed = torch.nonzero((new != self.bouncy).any(dim=1)).flatten()
+        if len(changed) == 0:
+            return
+        self.bouncy.copy_(new)
+        ids = changed.cpu().numpy()
+        self.switches += len(ids)
+        self._write(backend, ids)
