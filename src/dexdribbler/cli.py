@@ -31,6 +31,7 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
     from dexdribbler.eval import report as ev
+    from dexdribbler.eval.track import EvalTrackCfg, eval_track
     from dexdribbler.learning.config import TrainCfg
     from dexdribbler.learning.export import ExportCfg
     from dexdribbler.learning.export import main as export
@@ -60,6 +61,7 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("eval", "stop"): Command(ev.EvalStopCfg, ev.eval_stop, "dribble forward 5 s, then stop the ball"),
         ("eval", "curves"): Command(ev.EvalCurvesCfg, ev.eval_curves, "learning curves of training runs"),
         ("eval", "all"): Command(ev.EvalAllCfg, ev.eval_all, "every experiment for several policies, one report"),
+        ("eval", "track"): Command(EvalTrackCfg, eval_track, "velocity tracking of a locomotion policy per terrain"),
         ("perception", "dataset"): Command(
             DatasetCfg, perception_dataset, "synthetic fisheye images of the ball with boxes (also YOLO labels)"
         ),

@@ -19,7 +19,9 @@ NO_EVENTS = {"robot_push_velocity_mps": (0.0, 0.0), "ball_teleport_interval_s": 
 
 def _extreme_world(backend: str = "cpu") -> World:
     """8 envs: env 0 every physical row at its low end, env 1 at its high end, the rest random."""
-    world = World(WorldCfg(), 8, seed=3, threads=1, backend=backend, backend_device="cpu" if backend == "warp" else None)
+    world = World(
+        WorldCfg(), 8, seed=3, threads=1, backend=backend, backend_device="cpu" if backend == "warp" else None
+    )
     dr, cfg = world.randomizer, world.randomizer.cfg
     for name in ("payload_kg", "com_displacement_m", "ball_mass_kg", "foot_friction", "foot_restitution",
                  "ball_restitution", "motor_stiffness_scale", "motor_damping_scale"):  # fmt: skip

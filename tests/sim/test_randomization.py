@@ -6,7 +6,6 @@ from dataclasses import fields
 
 import numpy as np
 import pytest
-import torch
 
 from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_to_dampratio
 from dexdribbler.sim.world import World, WorldCfg

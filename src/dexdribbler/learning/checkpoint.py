@@ -34,10 +34,20 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load and check the format; raises :class:`CheckpointError` with the reason."""
-    path = Path(path)
+    """Load and check the format; raises :class:`CheckpointError` with the reason. Accepts a
+    policy file (``learning/policy_file.py``, read as plain data) and ``pretrained:NAME``
+    too: their state has the actor, configs and layout, no optimiser."""
+    from dexdribbler.learning.policy_file import read_policy_file, resolve
+
+    try:
+        path = Path(resolve(str(path)))
+    except ValueError as err:
+        raise CheckpointError(str(err)) from err
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    policy = read_policy_file(path)
+    if policy is not None:
+        return policy
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as err:

@@ -109,6 +109,8 @@ class TrainCfg:
     """``dexdribbler train``.
 
     Attributes:
+        task: ``dribble`` (the paper's task) or ``locomotion`` (velocity tracking, the first
+            stage: ``tasks/locomotion.py``; ``method`` is then ignored).
         method: dexdribbler, dribblebot_plus or dribblebot.
         num_envs: parallel envs.
         iterations: PPO iterations (each ``num_steps_per_env`` x ``num_envs`` env steps).
@@ -137,10 +139,13 @@ class TrainCfg:
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
+        precision: network arithmetic: ``auto`` (bf16 autocast where the CPU or GPU has native
+            bf16, else fp32), ``fp32`` or ``bf16`` (``learning/precision.py``).
         model: networks.
         ppo: PPO hyper-parameters (default: the measured CPU profile, ``cpu_ppo``).
     """
 
+    task: Literal["dribble", "locomotion"] = "dribble"
     method: Method = "dexdribbler"
     num_envs: int = 1024
     iterations: int = 200
@@ -160,12 +165,17 @@ class TrainCfg:
     guidance: GuidanceCfg = field(default_factory=GuidanceCfg)
     rewards: RewardCfg = field(default_factory=RewardCfg)
     dr_curriculum_iterations: int = 0
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     model: ModelCfg = field(default_factory=ModelCfg)
     ppo: PPOCfg = field(default_factory=cpu_ppo)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
+        if self.task not in ("dribble", "locomotion"):
+            raise ValueError(f"--task must be dribble or locomotion, got {self.task!r}")
+        if self.precision not in ("auto", "fp32", "bf16"):
+            raise ValueError(f"--precision must be auto, fp32 or bf16, got {self.precision!r}")
         for name in ("num_envs", "iterations", "save_interval", "keep_last"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
@@ -180,7 +190,7 @@ class TrainCfg:
 
     @property
     def name(self) -> str:
-        return self.run_name or f"{self.method}_seed{self.seed}"
+        return self.run_name or f"{'locomotion' if self.task == 'locomotion' else self.method}_seed{self.seed}"
 
 
 def env_cfg_for(

@@ -28,6 +28,12 @@ class EstimatorPPO(PPO):
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self.estimator_loss_coef = estimator_loss_coef
         self.estimator_slices: dict[str, slice] = {}
+        self.refresh_old_policy = False
+        """Recompute the rollout's log-probabilities and distribution parameters at the start
+        of each update, in mini-batches of the update's size. With bf16 autocast the rollout
+        (batches of num_envs) and the update (mini-batches) round the same weights differently;
+        the difference alone gave a KL of about 0.016 at a learning rate of 1e-5, which the
+        adaptive schedule then held at its floor (docs/experiments/2026-12-15-locomotion.md)."""
 
     def _adapt_learning_rate(self, kl_mean: torch.Tensor) -> None:
         if self.is_multi_gpu:
@@ -45,11 +51,29 @@ class EstimatorPPO(PPO):
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate
 
+    @torch.inference_mode()  # the rollout stored inference tensors
+    def _refresh_old_policy(self) -> None:
+        """See :attr:`refresh_old_policy`: the storage's ``actions_log_prob`` and
+        ``distribution_params`` from the current weights, as the update will compute them."""
+        st = self.storage
+        obs, actions = st.observations.flatten(0, 1), st.actions.flatten(0, 1)
+        log_prob = st.actions_log_prob.view(-1, *st.actions_log_prob.shape[2:])
+        params = [p.view(-1, *p.shape[2:]) for p in st.distribution_params]
+        size = max(1, len(actions) // self.num_mini_batches)
+        for start in range(0, len(actions), size):
+            rows = slice(start, start + size)
+            self.actor(obs[rows], stochastic_output=True)
+            log_prob[rows] = self.actor.get_output_log_prob(actions[rows]).view_as(log_prob[rows])
+            for target, value in zip(params, self.actor.output_distribution_params, strict=True):
+                target[rows] = value
+
     def update(self) -> dict[str, float]:
         if self.actor.is_recurrent or self.critic.is_recurrent:
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
         updates = 0
+        if self.refresh_old_policy:
+            self._refresh_old_policy()
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
             if self.normalize_advantage_per_mini_batch:
                 with torch.no_grad():

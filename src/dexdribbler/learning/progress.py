@@ -17,7 +17,7 @@ from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_
 CURVE_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "mean_episode_reward", "mean_episode_length_s",
     "ball_vel_tracking_reward", "tracking_all_steps", "tracking_resting_ball", "ball_vel_error_mps",
-    "guidance_vel_error_mps", "shaping_factor", "fall_rate",
+    "guidance_vel_error_mps", "shaping_factor", "lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate",
     "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "dr_scale", "collect_s",
     "update_s",
     "env_s", "inference_s",
@@ -81,6 +81,8 @@ class IterationStats:
             "ball_vel_error_mps": logs.get("Metrics/ball_vel_error_mps", nan),
             "guidance_vel_error_mps": logs.get("Metrics/guidance_vel_error_mps", nan),
             "shaping_factor": logs.get("Metrics/shaping_factor", nan),
+            "lin_vel_error_mps": logs.get("Metrics/lin_vel_error_mps", nan),
+            "yaw_rate_error_radps": logs.get("Metrics/yaw_rate_error_radps", nan),
             "fall_rate": self.falls / self.episodes if self.episodes else 0.0,
             "collect_s": collect_s,
             "update_s": update_s,
@@ -94,9 +96,13 @@ class IterationStats:
 def format_progress(row: dict[str, float], total: int, eta_s: float) -> str:
     steps_per_s = row["steps_per_s"]
     eta = f"{int(eta_s // 60):d}:{int(eta_s % 60):02d}"
+    if math.isnan(row.get("lin_vel_error_mps", float("nan"))):
+        tracking = f"|c-v_ball| {row['ball_vel_error_mps']:.3f} m/s"
+    else:
+        tracking = f"|c-v| {row['lin_vel_error_mps']:.3f} m/s |c-w| {row['yaw_rate_error_radps']:.3f} rad/s"
     return (
         f"it {row['iteration']:>5}/{total} | {steps_per_s / 1000:6.1f}k steps/s | ETA {eta:>6} | "
-        f"reward {row['mean_episode_reward']:8.3f} | |c-v_ball| {row['ball_vel_error_mps']:.3f} m/s | "
+        f"reward {row['mean_episode_reward']:8.3f} | ep {row['mean_episode_length_s']:5.1f} s | {tracking} | "
         f"fall rate {row['fall_rate']:.2f} | est {row.get('estimator', float('nan')):.3f}"
     )
 

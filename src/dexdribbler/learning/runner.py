@@ -31,8 +31,10 @@ from dexdribbler.learning.checkpoint import (
 from dexdribbler.learning.config import TrainCfg, env_cfg_for
 from dexdribbler.learning.models import EstimatorActor
 from dexdribbler.learning.ppo import EstimatorPPO
+from dexdribbler.learning.precision import autocast_bodies, resolve_precision
 from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
 from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 from dexdribbler.utils.threads import torch_threads
 
 
@@ -112,13 +114,21 @@ class Trainer:
         seed = cfg.seed + self.rank
         torch.manual_seed(seed)
         np.random.seed(seed)
-        options = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
-        env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **options)
-        self.env = DribbleEnv(
-            env_cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device,
-            compile_math=cfg.compile,
-        )  # fmt: skip
+        env_options = {"seed": seed, "backend": cfg.backend, "threads": cfg.threads, "device": cfg.device,
+                       "compile_math": cfg.compile}  # fmt: skip
+        if cfg.task == "locomotion":
+            self.env: DribbleEnv = LocomotionEnv(locomotion_cfg(cfg.terrain), cfg.num_envs, **env_options)
+        else:
+            options = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
+            env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **options)
+            self.env = DribbleEnv(env_cfg, cfg.num_envs, **env_options)
         self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
+        self.precision = resolve_precision(cfg.precision, cfg.device)
+        """``fp32`` or ``bf16`` (autocast of the network bodies, ``learning/precision.py``)."""
+        if self.precision == "bf16":
+            autocast_bodies(self.alg.actor, cfg.device)
+            autocast_bodies(self.alg.critic, cfg.device)
+            self.alg.refresh_old_policy = True
         self.run_dir = Path(cfg.log_dir) / cfg.name
         self.iteration = 0
         self.best_reward = -math.inf
@@ -216,6 +226,8 @@ class Trainer:
         self.alg.train_mode()
         stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
         start_it, start_time = self.iteration, time.time()
+        if not self.quiet:
+            print(f"task {cfg.task}, precision {self.precision}, {cfg.num_envs} envs", flush=True)
         if cfg.compile and not self.quiet:
             print("compiling the env's step math at the first step (about 20 s on a fresh machine)", flush=True)
         steps_per_it = (

@@ -108,8 +108,14 @@ class DomainRandCfg:
             raise ValueError(f"motor_resample_interval_steps must be >= 1, got {self.motor_resample_interval_steps}")
         if not 0.0 <= self.max_restitution < 1.0:
             raise ValueError(f"max_restitution must be in [0, 1), got {self.max_restitution}")
-        physical = {"foot_friction": "> 0", "ball_mass_kg": "> 0", "foot_restitution": ">= 0",
-                    "ball_restitution": ">= 0", "motor_stiffness_scale": "> 0", "motor_damping_scale": ">= 0"}  # fmt: skip
+        physical = {
+            "foot_friction": "> 0",
+            "ball_mass_kg": "> 0",
+            "foot_restitution": ">= 0",
+            "ball_restitution": ">= 0",
+            "motor_stiffness_scale": "> 0",
+            "motor_damping_scale": ">= 0",
+        }
         for name, allowed in physical.items():
             low = getattr(self, name)[0]
             if (low <= 0) if allowed == "> 0" else (low < 0):

@@ -53,7 +53,17 @@ TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unsta
 
 
 class DribbleEnv(VecEnv):
-    """Batched dribbling MDP on a :class:`World` (see module docstring)."""
+    """Batched dribbling MDP on a :class:`World` (see module docstring).
+
+    A task that shares the world, actions, gait clock and observation machinery (e.g.
+    ``tasks/locomotion.py``) subclasses it and overrides the hooks: :attr:`policy_terms`,
+    :meth:`_reward_scales`, :meth:`_reward`, :meth:`_causes`, :meth:`_metrics`,
+    :meth:`_resample_commands`, :meth:`_step_observation`, :meth:`_critic`,
+    :meth:`_estimator_targets` and :meth:`observation_layout`.
+    """
+
+    policy_terms = POLICY_TERMS
+    """The step observation's blocks, in order."""
 
     def __init__(
         self,
@@ -101,8 +111,8 @@ class DribbleEnv(VecEnv):
         # contact columns as slices where they are evenly spaced (a view, not a gather, per step)
         self.penalty_idx = _columns(self.world.index.penalty_contact_idx, dev)
         self.termination_idx = _columns(self.world.index.termination_contact_idx, dev)
-        self.obs_scale = scale_vector(POLICY_TERMS, "scale", dev)
-        self.obs_noise = scale_vector(POLICY_TERMS, "noise", dev) * cfg.observations.noise_level
+        self.obs_scale = scale_vector(self.policy_terms, "scale", dev)
+        self.obs_noise = scale_vector(self.policy_terms, "noise", dev) * cfg.observations.noise_level
         self._obs_noise_span = 2.0 * self.obs_noise  # uniform noise in [-n, n] = u 2n - n
         self.step_obs_dim = self.obs_scale.numel()
         n = num_envs
@@ -123,9 +133,10 @@ class DribbleEnv(VecEnv):
         self.frame_rate = z(n)
         self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
         # every reward term in the order of RewardScales (the rows of the stacked terms)
-        self._term_names = [name for name, _ in R.RewardScales().items()]
-        self._tracking_term = self._term_names.index("dribbling_ball_vel")
-        positive_w, negative_w = R.scale_vectors(self._term_names, cfg.rewards.scales, self.dt_s)
+        scales = self._reward_scales()
+        self._term_names = [name for name, _ in scales.items()]
+        self._tracking_term = self._term_names.index(self.tracking_term)
+        positive_w, negative_w = R.scale_vectors(self._term_names, scales, self.dt_s)
         self._term_weights = (positive_w.to(dev), negative_w.to(dev))
         self.episode_sums = z(len(self._term_names) + 2, n)  # term-major: every term, unshaped, shaped
         self.extras: dict[str, object] = {}
@@ -135,6 +146,13 @@ class DribbleEnv(VecEnv):
         self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
         self._after_physics_math = MaybeCompiled(self._after_physics, compile_math, "DribbleEnv._after_physics")
         self.reset_all()
+
+    tracking_term = "dribbling_ball_vel"
+    """The reward term that measures the task (logged as ``Metrics/tracking_per_s``)."""
+
+    def _reward_scales(self) -> R.RewardScales:
+        """The reward terms and their scales (the rows of the stacked terms, in field order)."""
+        return self.cfg.rewards.scales
 
     # ------------------------------------------------------------------ setup helpers
     def _foot_signs(self) -> torch.Tensor:
@@ -193,10 +211,9 @@ class DribbleEnv(VecEnv):
         self.last_joint_vel.copy_(s.joint_vel)
         resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
         if resample.any():
-            ids = resample.nonzero().squeeze(-1)
-            self.command_w[ids] = sample_commands(len(ids), cfg.commands, self.generator).to(self.device)
+            self._resample_commands(resample.nonzero().squeeze(-1))
         log = {
-            "Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean(),
+            **self._step_log(s),
             **metrics,
             "Metrics/unstable_resets_total": float(self.world.unstable_resets),
         }
@@ -234,7 +251,19 @@ class DribbleEnv(VecEnv):
         self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
         feet_idx = foot_indices(self.gait_index, cfg.gait)
         reward, stacked, guidance = self._reward(s, actions, target, feet_idx)
-        causes = {
+        causes = self._causes(s, unstable)
+        failed = torch.stack(list(causes.values())).any(dim=0)
+        causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
+        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
+        self.episode_sums.add_(torch.cat([stacked, guidance["unshaped"][None], reward[None]]))
+        self._push_ball_history(s, arrived)
+        metrics = self._metrics(s, stacked, guidance)
+        return values, feet_idx, reward, failed | causes["time_out"], causes, metrics
+
+    def _causes(self, s: Snapshot, unstable: torch.Tensor) -> Tensors:
+        """The failure causes of this step (N,) bool each, by name (timeouts are added after)."""
+        cfg = self.cfg
+        return {
             "illegal_contact": T.illegal_contact(
                 s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
             ),
@@ -242,20 +271,26 @@ class DribbleEnv(VecEnv):
             "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
             "unstable": unstable,
         }
-        failed = causes["illegal_contact"] | causes["ball_too_far"] | causes["ball_too_fast"] | unstable
-        causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
-        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
-        self.episode_sums.add_(torch.cat([stacked, guidance["unshaped"][None], reward[None]]))
-        self._push_ball_history(s, arrived)
+
+    def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
+        """Whole-batch figures of this step for the log (inside the compiled math)."""
+        cfg = self.cfg
         resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
-        metrics = {
+        return {
             # the task reward over every env step (per s), and what a ball at rest would earn
             "Metrics/ball_vel_tracking_per_s": stacked[self._tracking_term].mean() / self.dt_s,
             "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
             "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
             "Metrics/shaping_factor": guidance["factor"].mean(),
         }
-        return values, feet_idx, reward, failed | causes["time_out"], causes, metrics
+
+    def _step_log(self, s: Snapshot) -> Tensors:
+        """Figures of this step for the log, outside the compiled math."""
+        return {"Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean()}
+
+    def _resample_commands(self, ids: torch.Tensor) -> None:
+        """New commands for ``ids`` (every ``commands.resample_interval_s`` and at episode starts)."""
+        self.command_w[ids] = sample_commands(len(ids), self.cfg.commands, self.generator).to(self.device)
 
     def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
         """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
@@ -453,7 +488,7 @@ class DribbleEnv(VecEnv):
     def _start_episodes(self, ids: torch.Tensor) -> None:
         """First commands of new episodes, and the kick-offs among them (``tasks/commands.py``)."""
         cfg, n = self.cfg, len(ids)
-        self.command_w[ids] = sample_commands(n, cfg.commands, self.generator).to(self.device)
+        self._resample_commands(ids)
         kick = cfg.kickoff
         if kick.fraction <= 0.0:
             return
@@ -526,7 +561,7 @@ class DribbleEnv(VecEnv):
         from dexdribbler.tasks.observations import layout
 
         return {
-            "policy_step": [(n, sl) for n, sl, _ in layout(POLICY_TERMS)],
+            "policy_step": [(n, sl) for n, sl, _ in layout(self.policy_terms)],
             "critic": [(n, sl) for n, sl, _ in layout(critic_terms(self))],
             "estimator": [(n, sl) for n, sl, _ in layout(estimator_terms(self))],
         }

@@ -6,20 +6,20 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from dexdribbler.tasks.observations import POLICY_TERMS, ObsTerm
+from dexdribbler.tasks.observations import ObsTerm
 
 if TYPE_CHECKING:
     from dexdribbler.tasks.env import DribbleEnv
 
 
-def _dr_terms(env: DribbleEnv) -> tuple[ObsTerm, ...]:
+def dr_terms(env: DribbleEnv) -> tuple[ObsTerm, ...]:
     return tuple(
         ObsTerm(f"dr/{name}", w, unit="physical" if name == "ball_drag" else "normalised [0, 1]")
         for name, w in env.world.randomizer.params.layout()
     )
 
 
-def _body_terms() -> tuple[ObsTerm, ...]:
+def body_terms() -> tuple[ObsTerm, ...]:
     return (
         ObsTerm("base_lin_vel_b", 3, unit="m/s"),
         ObsTerm("base_ang_vel_b", 3, unit="rad/s"),
@@ -32,10 +32,10 @@ def critic_terms(env: DribbleEnv) -> tuple[ObsTerm, ...]:
     lags = env.cfg.observations.vision_lag_steps + 1
     ball = tuple(ObsTerm(f"ball_pos_vel_b_lag{k}", 6, unit="m, m/s") for k in range(lags))
     return (
-        tuple(ObsTerm(t.name, t.width, t.scale, 0.0, t.unit) for t in POLICY_TERMS)
-        + _body_terms()
+        tuple(ObsTerm(t.name, t.width, t.scale, 0.0, t.unit) for t in env.policy_terms)
+        + body_terms()
         + ball
-        + _dr_terms(env)
+        + dr_terms(env)
     )
 
 
@@ -43,6 +43,6 @@ def estimator_terms(env: DribbleEnv) -> tuple[ObsTerm, ...]:
     """The estimator's regression targets (paper Sec. "Environment Design": i, ii, iii)."""
     ball = (ObsTerm("ball_pos_b", 3, unit="m"), ObsTerm("ball_vel_b", 3, unit="m/s"))
     if env.cfg.observations.estimator_targets == "reduced":
-        return _body_terms() + ball
+        return body_terms() + ball
     predicted = (ObsTerm("ball_pos_pred_b", 6, unit="m (t+1, t+2)"),)
-    return _dr_terms(env) + _body_terms() + ball + predicted
+    return dr_terms(env) + body_terms() + ball + predicted

@@ -1,0 +1,291 @@
+"""The locomotion task: the Go1 tracks a body-velocity command (the first training stage).
+
+Same world as dribbling (robot, terrains, the full DR table, PD, action mapping and lag,
+observation noise and 25-step history, gait clock), with:
+
+- commands (vx, vy) in the yaw frame, uniform in [-1, 1] m/s each, and a yaw rate uniform
+  in [-1, 1] rad/s, resampled every 10 s; a share of them is 0 (stand still) and a planar
+  command slower than 0.2 m/s is 0;
+- an additive reward of the legged_gym / walk-these-ways kind, velocity tracking the largest
+  term, the gait-clock contact terms, the usual penalties; the total is clipped at 0 from
+  below (legged_gym's ``only_positive_rewards``) so that ending an episode never pays;
+- the ball parked out of reach (30 m ahead) and no ball terminations.
+
+Policy step observation (47 values) and how it lines up with dribbling's (49):
+
+    slots 0-43   projected gravity 3, joint position - default 12, joint velocity x 0.05 12,
+                 last action 12, gait clock 4, body yaw 1      (identical in both tasks)
+    slots 44-46  locomotion: velocity command (vx, vy, yaw rate), yaw frame
+                 dribbling:   ball position in the body frame 3, then the ball command 2
+
+so a dribbling policy starts from a locomotion policy's weights on slots 0-43 of every
+history step (``learning/transfer.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import torch
+
+from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks import rewards as R
+from dexdribbler.tasks import terminations as T
+from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.tasks.env import DribbleEnv, Tensors
+from dexdribbler.tasks.gait import desired_contact_states
+from dexdribbler.tasks.layout import body_terms, dr_terms
+from dexdribbler.tasks.observations import POLICY_TERMS, ObsTerm, layout
+from dexdribbler.tasks.state import Kinematics, Snapshot
+from dexdribbler.utils.vectors import planar_norm
+
+PROPRIOCEPTIVE_TERMS = POLICY_TERMS[:6]
+"""The 44 leading slots both tasks share."""
+
+LOCOMOTION_TERMS = (*PROPRIOCEPTIVE_TERMS, ObsTerm("velocity_command_yaw", 3, 1.0, 0.0, "m/s, m/s, rad/s"))
+"""The 47-value locomotion step observation."""
+
+
+@dataclass(frozen=True)
+class VelocityCommandCfg:
+    """Body-velocity commands.
+
+    Attributes:
+        lin_vel_range_mps: range of each of vx, vy (yaw frame).
+        yaw_rate_range_radps: range of the yaw rate.
+        stand_fraction: share of commands that are exactly 0.
+        zero_below_mps: a planar command slower than this becomes 0 (the yaw rate stays).
+        resample_interval_s: commands are resampled this often.
+    """
+
+    lin_vel_range_mps: tuple[float, float] = (-1.0, 1.0)
+    yaw_rate_range_radps: tuple[float, float] = (-1.0, 1.0)
+    stand_fraction: float = 0.1
+    zero_below_mps: float = 0.2
+    resample_interval_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("lin_vel_range_mps", "yaw_rate_range_radps"):
+            low, high = getattr(self, name)
+            if not low <= high:
+                raise ValueError(f"--commands.{name.replace('_', '-')}={getattr(self, name)}: low must be <= high")
+        if not 0.0 <= self.stand_fraction <= 1.0:
+            raise ValueError(f"--commands.stand-fraction must be in [0, 1], got {self.stand_fraction}")
+        if self.resample_interval_s <= 0:
+            raise ValueError(f"--commands.resample-interval-s must be > 0, got {self.resample_interval_s}")
+
+
+@dataclass(frozen=True)
+class LocomotionScales:
+    """Scale of every term (each multiplied by dt); legged_gym's flat values unless noted."""
+
+    tracking_lin_vel: float = 1.5
+    tracking_ang_vel: float = 0.75
+    tracking_contacts_shaped_force: float = 0.5
+    """Walk-these-ways' gait-clock terms (there 4 in a multiplicative combination)."""
+    tracking_contacts_shaped_vel: float = 0.5
+    lin_vel_z: float = -2.0
+    ang_vel_xy: float = -0.05
+    orientation: float = -1.0
+    torques: float = -1e-4
+    dof_acc: float = -2.5e-7
+    action_rate: float = -0.01
+    collision: float = -1.0
+    dof_pos_limits: float = -10.0
+
+    def items(self) -> list[tuple[str, float]]:
+        return [(f.name, getattr(self, f.name)) for f in fields(self)]
+
+
+@dataclass(frozen=True)
+class LocomotionRewardCfg:
+    """Reward settings.
+
+    Attributes:
+        scales: per-term scales.
+        tracking_sigma: sigma of both tracking kernels exp(-err^2 / sigma) ((m/s)^2, (rad/s)^2).
+        contact_force_sigma: sigma of tracking_contacts_shaped_force (N^2).
+        contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
+        collision_threshold_n: contact force above which a penalised body counts.
+        soft_joint_limit: fraction of each joint range inside which dof_pos_limits is 0.
+        only_positive: clip the total reward at 0 from below.
+    """
+
+    scales: LocomotionScales = LocomotionScales()
+    tracking_sigma: float = 0.25
+    contact_force_sigma: float = 100.0
+    contact_vel_sigma: float = 10.0
+    collision_threshold_n: float = 0.1
+    soft_joint_limit: float = 0.9
+    only_positive: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("tracking_sigma", "contact_force_sigma", "contact_vel_sigma"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class LocomotionEnvCfg(DribbleEnvCfg):
+    """The locomotion task (dribbling's fields, with its own commands and rewards).
+
+    Attributes:
+        velocity_commands: body-velocity commands.
+        locomotion_rewards: the additive reward set.
+        ball_parking_distance_m: the ball is put this far ahead at every reset.
+    """
+
+    episode_length_s: float = 20.0
+    velocity_commands: VelocityCommandCfg = field(default_factory=VelocityCommandCfg)
+    locomotion_rewards: LocomotionRewardCfg = field(default_factory=LocomotionRewardCfg)
+    ball_parking_distance_m: float = 30.0
+
+
+def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-|c_xy - v_xy|^2 / sigma), both in the yaw frame."""
+    return torch.exp(-(command_yaw[:, :2] - lin_vel_yaw[:, :2]).square().sum(dim=-1) / sigma)
+
+
+def tracking_ang_vel(yaw_rate_command: torch.Tensor, yaw_rate: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-(c_w - w_z)^2 / sigma)."""
+    return torch.exp(-(yaw_rate_command - yaw_rate).square() / sigma)
+
+
+def ang_vel_xy(base_ang_vel_b: torch.Tensor) -> torch.Tensor:
+    """|w_xy|^2 (body frame)."""
+    return base_ang_vel_b[:, :2].square().sum(dim=-1)
+
+
+def yaw_frame_velocity(base_lin_vel_w: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """(N, 2) planar base velocity in the yaw frame: R_z(-yaw) v_xy."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    vx, vy = base_lin_vel_w[:, 0], base_lin_vel_w[:, 1]
+    return torch.stack([c * vx + s * vy, -s * vx + c * vy], dim=-1)
+
+
+def sample_velocity_commands(n: int, cfg: VelocityCommandCfg, generator: torch.Generator) -> torch.Tensor:
+    """(n, 3) commands (vx, vy, yaw rate): uniform, a ``stand_fraction`` share all 0, planar
+    parts slower than ``zero_below_mps`` 0."""
+    u = torch.rand(n, 4, generator=generator)
+    (lo, hi), (wlo, whi) = cfg.lin_vel_range_mps, cfg.yaw_rate_range_radps
+    command = torch.cat([lo + (hi - lo) * u[:, :2], wlo + (whi - wlo) * u[:, 2:3]], dim=-1)
+    slow = planar_norm(command[:, :2], keepdim=True) < cfg.zero_below_mps
+    command[:, :2] = torch.where(slow, torch.zeros_like(command[:, :2]), command[:, :2])
+    return torch.where(u[:, 3:] < cfg.stand_fraction, torch.zeros_like(command), command)
+
+
+class LocomotionEnv(DribbleEnv):
+    """Velocity-tracking locomotion on the dribbling env's machinery (see module docstring)."""
+
+    cfg: LocomotionEnvCfg
+    policy_terms = LOCOMOTION_TERMS
+    tracking_term = "tracking_lin_vel"
+
+    def __init__(self, cfg: LocomotionEnvCfg, num_envs: int, **kwargs: object) -> None:
+        self.velocity_command = torch.zeros(num_envs, 3, device=torch.device(str(kwargs.get("device", "cpu"))))
+        """(N, 3) the command (vx, vy in the yaw frame, yaw rate)."""
+        super().__init__(cfg, num_envs, **kwargs)  # type: ignore[arg-type]
+        self.command_interval = max(1, round(cfg.velocity_commands.resample_interval_s / self.dt_s))
+        rc = cfg.locomotion_rewards
+        ranges = torch.tensor(self.robot.joint_range_rad, device=self.device)
+        mid, half = ranges.mean(dim=1), (ranges[:, 1] - ranges[:, 0]) / 2
+        self.soft_low, self.soft_high = mid - rc.soft_joint_limit * half, mid + rc.soft_joint_limit * half
+
+    def _reward_scales(self) -> LocomotionScales:  # type: ignore[override]
+        return self.cfg.locomotion_rewards.scales
+
+    def _resample_commands(self, ids: torch.Tensor) -> None:
+        commands = sample_velocity_commands(len(ids), self.cfg.velocity_commands, self.generator)
+        self.velocity_command[ids] = commands.to(self.device)
+
+    def _start_episodes(self, ids: torch.Tensor) -> None:
+        self._resample_commands(ids)
+        self.world.place_ball_ahead(ids.cpu().numpy(), self.cfg.ball_parking_distance_m)
+
+    def _reward(
+        self, s: Snapshot, actions: torch.Tensor, target: torch.Tensor, feet_idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, Tensors]:
+        rc, c = self.cfg.locomotion_rewards, self.velocity_command
+        desired = desired_contact_states(feet_idx, self.cfg.gait.kappa)
+        terms = {
+            "tracking_lin_vel": tracking_lin_vel_yaw(c, yaw_frame_velocity(s.base_lin_vel_w, s.yaw), rc.tracking_sigma),
+            "tracking_ang_vel": tracking_ang_vel(c[:, 2], s.base_ang_vel_b[:, 2], rc.tracking_sigma),
+            "tracking_contacts_shaped_force": R.tracking_contacts_shaped_force(
+                s.foot_force, desired, rc.contact_force_sigma
+            ),
+            "tracking_contacts_shaped_vel": R.tracking_contacts_shaped_vel(s.foot_speed, desired, rc.contact_vel_sigma),
+            "lin_vel_z": R.lin_vel_z(s.base_lin_vel_b),
+            "ang_vel_xy": ang_vel_xy(s.base_ang_vel_b),
+            "orientation": R.orientation(s.projected_gravity_b),
+            "torques": R.torques(s.joint_torque),
+            "dof_acc": R.dof_acc(s.joint_vel, self.last_joint_vel, self.dt_s),
+            "action_rate": R.action_rate(actions, self.last_action),
+            "collision": R.collision(s.body_contact_force[:, self.penalty_idx], rc.collision_threshold_n),
+            "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
+        }
+        stacked = torch.stack([terms[name] for name in self._term_names])  # (T, N)
+        positive_w, negative_w = self._term_weights
+        reward = ((positive_w + negative_w)[:, None] * stacked).sum(dim=0)
+        if rc.only_positive:
+            reward = reward.clamp_min(0.0)
+        return reward, stacked, {"unshaped": reward}
+
+    def _causes(self, s: Snapshot, unstable: torch.Tensor) -> Tensors:
+        never = torch.zeros_like(unstable)
+        contact = T.illegal_contact(
+            s.body_contact_force[:, self.termination_idx], self.cfg.terminations.contact_force_n
+        )
+        return {"illegal_contact": contact, "ball_too_far": never, "ball_too_fast": never, "unstable": unstable}
+
+    def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
+        error = planar_norm(self.velocity_command[:, :2] - yaw_frame_velocity(s.base_lin_vel_w, s.yaw))
+        return {
+            "Metrics/lin_vel_tracking_per_s": stacked[self._tracking_term].mean() / self.dt_s,
+            "Metrics/lin_vel_error_mps": error.mean(),
+            "Metrics/yaw_rate_error_radps": (self.velocity_command[:, 2] - s.base_ang_vel_b[:, 2]).abs().mean(),
+        }
+
+    def _step_log(self, s: Snapshot) -> Tensors:
+        return {}
+
+    def _step_observation(self, s: Kinematics, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
+        from dexdribbler.tasks.gait import clock_inputs, foot_indices
+
+        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
+        raw = torch.cat(
+            [
+                s.projected_gravity_b,
+                s.joint_pos - self.default_joint_pos,
+                s.joint_vel,
+                self.last_action,
+                clock,
+                s.yaw[:, None],
+                self.velocity_command,
+            ],
+            dim=-1,
+        )
+        return raw * self.obs_scale
+
+    def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
+        return torch.cat([clean, s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], params], dim=-1)
+
+    def _estimator_targets(self, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
+        return torch.cat([s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None]], dim=-1)
+
+    def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
+        critic = tuple(ObsTerm(t.name, t.width, t.scale, 0.0, t.unit) for t in self.policy_terms)
+        return {
+            "policy_step": [(n, sl) for n, sl, _ in layout(self.policy_terms)],
+            "critic": [(n, sl) for n, sl, _ in layout(critic + body_terms() + dr_terms(self))],
+            "estimator": [(n, sl) for n, sl, _ in layout(body_terms())],
+        }
+
+
+def locomotion_cfg(terrain: str = "flat", base: LocomotionEnvCfg | None = None) -> LocomotionEnvCfg:
+    """The locomotion task on ``terrain``."""
+    from dataclasses import replace
+
+    from dexdribbler.sim.terrains import TerrainCfg
+
+    base = base or LocomotionEnvCfg()
+    return replace(base, world=replace(base.world if base.world else WorldCfg(), terrain=TerrainCfg(name=terrain)))
