@@ -16,11 +16,22 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from dexdribbler.utils.atomic import atomic_path
 
 FORMAT = "dexdribbler-checkpoint-1"
+
+SAFE_GLOBALS = [
+    np._core.multiarray._reconstruct,
+    np.ndarray,
+    np.dtype,
+    *(type(np.dtype(t)) for t in ("uint32", "uint64", "int64", "float32", "float64", "bool")),
+    slice,
+]
+"""What a checkpoint may hold besides tensors and plain data (numpy RNG states, layout slices):
+``torch.load(weights_only=True)`` refuses everything else, so loading never runs pickle code."""
 
 
 class CheckpointError(ValueError):
@@ -49,8 +60,17 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     if policy is not None:
         return policy
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as err:
+        with torch.serialization.safe_globals(SAFE_GLOBALS):
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        if "Unsupported global" in str(err):
+            name = str(err).split("GLOBAL ", 1)[-1].split(" ", 1)[0]
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} refused: it holds {name}, which is not on the allow-list of tensors, "
+                "numpy arrays and plain data (loading it could run code)"
+            ) from err
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupted or not a torch file: {err}") from err
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} is corrupted or not a torch file: {err}") from err
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{str(path)!r} is not a dexdribbler checkpoint (format {FORMAT!r})")

@@ -1,0 +1,28 @@
+"""``eval track``: a standing robot's tracking error is the commanded speed; the JSON as documented."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from dexdribbler.cli import main as cli
+from dexdribbler.eval.track import run_track
+
+
+def test_a_standing_robot_misses_by_the_commanded_speed() -> None:
+    result = run_track("stand", "mid", num_runs=6, seed=3, duration_s=2.0, commands_per_run=2)
+    # it does not move: |v - c| is |c| wherever it stands (a little sway)
+    assert result["lin_vel_error_mps"] == pytest.approx(result["mean_command_speed_mps"], abs=0.08)
+    assert 0.0 <= result["fall_rate"] <= 1.0
+
+
+def test_the_command_prints_one_json_object_and_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "report"
+    args = ["eval", "track", "--policy", "zero", "--num-runs", "2", "--duration-s", "1", "--terrains", "mid", "low"]
+    assert cli([*args, "--out", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert {"lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate", "settings"} <= set(report)
+    assert set(report["terrains"]) == {"mid", "low"} and report["settings"]["num_runs"] == 2
+    assert (out / "track.png").stat().st_size > 5000 and "| low |" in (out / "summary.md").read_text()

@@ -1,0 +1,59 @@
+"""bf16 autocast of the network bodies: resolution, and an update that matches fp32."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+
+from dexdribbler.learning.precision import bf16_supported, resolve_precision
+from dexdribbler.learning.progress import IterationStats
+from dexdribbler.learning.runner import Trainer
+from tests.learning.helpers import tiny_cfg
+
+
+def test_precision_resolves_by_what_the_device_has() -> None:
+    assert resolve_precision("fp32", "cpu") == "fp32"
+    assert resolve_precision("auto", "cpu") == ("bf16" if bf16_supported("cpu") else "fp32")
+    with pytest.raises(ValueError, match="--precision"):
+        resolve_precision("fp16", "cpu")
+
+
+@pytest.mark.skipif(not bf16_supported("cpu"), reason="this CPU has no native bf16")
+def test_one_bf16_update_matches_fp32_on_a_fixed_batch(tmp_path: Path) -> None:
+    trainer = Trainer(tiny_cfg(tmp_path, task="locomotion", precision="fp32", num_envs=32), quiet=True)
+    alg = trainer.alg
+    alg.train_mode()
+    stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
+    stats.begin()
+    trainer.collect(trainer.env.get_observations(), stats)
+    storage, weights = copy.deepcopy(alg.storage), copy.deepcopy((alg.actor.state_dict(), alg.critic.state_dict()))
+    optimiser = copy.deepcopy(alg.optimizer.state_dict())
+    fp32 = alg.update()
+    after_fp32 = [p.detach().clone() for p in alg.actor.parameters()]
+    # the same batch, weights and optimiser, in bf16
+    alg.storage = storage
+    alg.actor.load_state_dict(weights[0])
+    alg.critic.load_state_dict(weights[1])
+    alg.optimizer.load_state_dict(optimiser)
+    alg.learning_rate = trainer.cfg.ppo.learning_rate
+    from dexdribbler.learning.precision import autocast_bodies
+
+    handles = autocast_bodies(alg.actor, "cpu") + autocast_bodies(alg.critic, "cpu")
+    alg.refresh_old_policy = True
+    bf16 = alg.update()
+    for handle in handles:
+        handle.remove()
+    for name in ("value", "estimator"):
+        assert bf16[name] == pytest.approx(fp32[name], rel=0.01), name
+    assert abs(bf16["surrogate"] - fp32["surrogate"]) < 0.01
+    before = [weights[0][name] for name, _ in alg.actor.named_parameters()]
+    moved = torch.cat([(a - b).flatten() for a, b in zip(after_fp32, before, strict=True)])
+    moved_bf16 = torch.cat([(a.detach() - b).flatten() for a, b in zip(alg.actor.parameters(), before, strict=True)])
+    # both updates move the weights the same way (Adam's normalised steps of tiny gradients
+    # differ most; the same direction within about 25 degrees)
+    assert torch.nn.functional.cosine_similarity(moved, moved_bf16, dim=0) > 0.9
+    assert moved_bf16.norm() == pytest.approx(moved.norm().item(), rel=0.2)
+    trainer.close()
