@@ -18,7 +18,9 @@ def test_a_standing_robot_misses_by_the_commanded_speed() -> None:
     assert 0.0 <= result["fall_rate"] <= 1.0
 
 
-def test_the_command_prints_one_json_object_and_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_the_command_prints_one_json_object_and_writes_the_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     out = tmp_path / "report"
     args = ["eval", "track", "--policy", "zero", "--num-runs", "2", "--duration-s", "1", "--terrains", "mid", "low"]
     assert cli([*args, "--out", str(out), "--json"]) == 0

@@ -23,7 +23,8 @@ def test_a_checkpoint_with_a_pickle_payload_is_refused_without_running_it(tmp_pa
     marker = tmp_path / "ran"
     _Payload.marker = str(marker)
     bad = tmp_path / "evil.pt"
-    torch.save({"format": "dexdribbler-checkpoint-1", "payload": _Payload()}, bad, pickle_protocol=pickle.HIGHEST_PROTOCOL)
+    payload = {"format": "dexdribbler-checkpoint-1", "payload": _Payload()}
+    torch.save(payload, bad, pickle_protocol=pickle.HIGHEST_PROTOCOL)
     with pytest.raises(CheckpointError, match="refused"):
         load_checkpoint(bad)
     assert not marker.exists()

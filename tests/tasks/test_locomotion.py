@@ -70,7 +70,7 @@ def test_the_reward_pays_for_walking_as_commanded(env: LocomotionEnv) -> None:
     """Same state, two commands: the one the robot follows (standing: zero) pays more."""
     env.reset_all()
     env.velocity_command[:] = torch.tensor([0.0, 0.0, 0.0])
-    _, stand_reward, _, extras = env.step(torch.zeros(4, 12))
+    _, stand_reward, _, _ = env.step(torch.zeros(4, 12))
     env.reset_all()
     env.velocity_command[:] = torch.tensor([1.0, 0.0, 1.0])
     _, walk_reward, _, _ = env.step(torch.zeros(4, 12))
