@@ -119,11 +119,12 @@ class World:
         self.randomizer.check_robot(float(self.model.body_mass[self.index.base_body_id]))
         self.bounce = BounceSwitch(cfg.randomization, self.randomizer.params, self.index, num_envs, self.device)
         """When each foot's and the ball's contact carries its restitution (``sim/restitution.py``)."""
-        self.standing_base_height_m, self._standing_joint_pos = settled_standing(
+        self.standing_base_height_m, self.standing_joint_pos_rad = settled_standing(
             self.model, self.robot, self.index, float(self.terrain.height_at(np.zeros(1), np.zeros(1))[0])
         )
-        """Trunk height (m) over flat ground at which the nominal robot stands still at its default
-        pose with its PD gains; resets start there (no drop)."""
+        """Trunk height (m) over the ground and joint angles (rad) at which the nominal robot stands
+        still with its PD gains aiming at the default pose (the knees sag under its weight);
+        resets start there (no drop)."""
         self.control_dt_s = cfg.physics.control_dt_s
         self.step_count = np.zeros(num_envs, dtype=np.int64)
         """Control steps since each env's last reset."""
@@ -268,7 +269,7 @@ class World:
         qpos[:, b : b + 2] = base_xy
         qpos[:, b + 2] = self.standing_base_height_m + ground
         qpos[:, b + 3 : b + 7] = _level_quat(yaw)
-        qpos[:, idx.joint_qpos] = self._standing_joint_pos
+        qpos[:, idx.joint_qpos] = self.standing_joint_pos_rad
         offset = rng.uniform(-ball.init_offset_range_m, ball.init_offset_range_m, size=(n, 2))
         inside = (np.abs(offset[:, 0]) < 0.3 + ball.radius_m) & (np.abs(offset[:, 1]) < 0.15 + ball.radius_m)
         offset[inside, 0] = np.where(offset[inside, 0] >= 0, 1.0, -1.0) * (0.3 + ball.radius_m)
