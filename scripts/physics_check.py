@@ -69,8 +69,10 @@ def main() -> None:
         m = standing(world)
         upright = (world.projected_gravity_b[:, 2] < -0.5).numpy()
         d, u = m["drift_mm"], m["drift_mm"][upright]
-        print(f"| {e} | {(~upright).sum()} of 64 | {np.median(u):.1f} | {np.percentile(u, 95):.1f} | {u.max():.1f} "
-              f"| {np.percentile(d, 95):.1f} |")
+        print(
+            f"| {e} | {(~upright).sum()} of 64 | {np.median(u):.1f} | {np.percentile(u, 95):.1f} | {u.max():.1f} "
+            f"| {np.percentile(d, 95):.1f} |"
+        )
     print("\n| C_D | ball mass (kg) | speed at 2 s | exp(-2 C_D) | worst error over 2 s | largest contact slip (m/s) |")
     print("|---|---|---|---|---|---|")
     drags, masses = (a.ravel() for a in np.meshgrid([-0.1, 0.0, 0.25, 0.5], [0.2, 0.3, 0.4], indexing="ij"))

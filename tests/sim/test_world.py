@@ -80,7 +80,8 @@ def test_initial_state_is_standing_with_ball_outside_the_body() -> None:
     settled = torch.as_tensor(world.standing_joint_pos_rad).expand(256, -1)
     torch.testing.assert_close(world.joint_pos, settled)
     assert (settled - stand(world)).abs().max() < 0.3
-    torch.testing.assert_close(world.base_pos_w[:, 2], torch.full((256,), world.standing_base_height_m, dtype=torch.float64))
+    height = torch.full((256,), world.standing_base_height_m, dtype=torch.float64)
+    torch.testing.assert_close(world.base_pos_w[:, 2], height)
     offset = world.ball_pos_w[:, :2] - world.base_pos_w[:, :2]
     offset_b = quat_rotate_inverse(world.base_quat_w, torch.cat([offset, torch.zeros(256, 1, dtype=offset.dtype)], 1))
     inside = (offset_b[:, 0].abs() < 0.3 + 0.09 - 1e-9) & (offset_b[:, 1].abs() < 0.15 + 0.09 - 1e-9)
