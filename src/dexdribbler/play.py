@@ -28,15 +28,17 @@ class PlayCfg:
     """Options of ``dexdribbler play``.
 
     Attributes:
-        policy: scripted policy (zero, stand, random) when no checkpoint is given.
-        checkpoint: a trained checkpoint to play instead of a scripted policy.
+        policy: scripted policy (zero, stand, random), a checkpoint, a policy file or
+            ``pretrained:NAME`` (e.g. ``pretrained:go1_locomotion``).
+        checkpoint: a trained checkpoint to play (the same as giving it as ``policy``).
         seconds: how long to play.
         terrain: terrain name.
         video: write an MP4 here instead of opening the viewer.
         width: video width (px).
         height: video height (px).
         seed: seed of the env and the random policy.
-        command: fixed ball-velocity command (vx, vy) in m/s; empty keeps the sampled ones.
+        command: fixed command: the ball velocity (vx, vy) in m/s, world frame; for a
+            locomotion policy (vx, vy[, yaw rate]) in the yaw frame. Empty keeps the sampled ones.
     """
 
     policy: str = "zero"
@@ -62,6 +64,27 @@ def _load_policy(cfg: PlayCfg, env: object):
 
         return load_policy(cfg.checkpoint, env)
     return scripted_policy(cfg.policy, env, seed=cfg.seed)  # type: ignore[arg-type]
+
+
+def _make_env(cfg: PlayCfg):
+    """The env of the played checkpoint's task and method (the dribbling task for scripted ones)."""
+    from dexdribbler.tasks.env import DribbleEnv
+
+    if not cfg.checkpoint:
+        env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
+        return DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
+    from dexdribbler.learning.checkpoint import load_checkpoint, train_cfg_from_state
+    from dexdribbler.learning.runner import make_env
+
+    train_cfg = train_cfg_from_state(load_checkpoint(cfg.checkpoint), terrain=cfg.terrain)
+    return make_env(train_cfg, 1, seed=cfg.seed, threads=1)
+
+
+def _set_command(env: object, command: tuple[float, ...]) -> None:
+    if hasattr(env, "velocity_command"):  # locomotion: (vx, vy, yaw rate), yaw frame
+        env.velocity_command[:] = torch.tensor([*command, 0.0][:3])  # type: ignore[attr-defined]
+    else:
+        env.command_w[:] = torch.tensor(command[:2])  # type: ignore[attr-defined]
 
 
 def _add_markers(scene: object, env: object) -> None:
@@ -98,22 +121,18 @@ def run_play(cfg: PlayCfg) -> Path | None:
     """Play; returns the video path when one was written."""
     if cfg.seconds <= 0:
         raise ValueError(f"--seconds must be > 0, got {cfg.seconds}")
-    if cfg.command and len(cfg.command) != 2:
-        raise ValueError(f"--command takes two values (vx vy), got {list(cfg.command)}")
+    if cfg.command and len(cfg.command) not in (2, 3):
+        raise ValueError(f"--command takes vx vy (and a yaw rate for locomotion), got {list(cfg.command)}")
+    from dexdribbler.policies import SCRIPTED
+
+    if cfg.policy not in SCRIPTED and not cfg.checkpoint:
+        cfg.checkpoint = cfg.policy
     headless = cfg.video is not None or not _has_display()
     if headless:
         os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
-    from dexdribbler.tasks.env import DribbleEnv
-
-    env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
-    if cfg.checkpoint:  # the env of the checkpoint's method (its estimator targets)
-        from dexdribbler.learning.checkpoint import load_checkpoint
-        from dexdribbler.learning.config import env_cfg_for
-
-        env_cfg = env_cfg_for(load_checkpoint(cfg.checkpoint)["train_cfg"]["method"], cfg.terrain)
-    env = DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
+    env = _make_env(cfg)
     policy = _load_policy(cfg, env)
     data = mujoco.MjData(env.world.model)
     steps = round(cfg.seconds / env.dt_s)
@@ -127,14 +146,14 @@ def run_play(cfg: PlayCfg) -> Path | None:
     def step() -> None:
         nonlocal obs
         if cfg.command:
-            env.command_w[:] = torch.tensor(cfg.command)
+            _set_command(env, cfg.command)
         with torch.inference_mode():
             obs, *_ = env.step(policy(obs))
 
     if not headless:
         import mujoco.viewer
 
-        command = list(cfg.command) if cfg.command else [0.0, 0.0]
+        command = list(cfg.command[:2]) if cfg.command else [0.0, 0.0]
         keys = {265: (0.25, 0.0), 264: (-0.25, 0.0), 263: (0.0, 0.25), 262: (0.0, -0.25)}  # arrows (GLFW codes)
 
         def on_key(keycode: int) -> None:

@@ -103,7 +103,8 @@ class ExportCfg:
     """Options of ``dexdribbler export``.
 
     Attributes:
-        checkpoint: a training checkpoint (``last.pt``, ``best.pt`` or ``model_N.pt``).
+        checkpoint: a training checkpoint (``last.pt``, ``best.pt`` or ``model_N.pt``), a policy
+            file or ``pretrained:NAME``.
         out: where to write the ONNX file.
     """
 
@@ -113,11 +114,12 @@ class ExportCfg:
 
 def main(cfg: ExportCfg) -> None:
     from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor, train_cfg_from_state
-    from dexdribbler.learning.config import env_cfg_for
+    from dexdribbler.learning.runner import make_env
 
     state = load_checkpoint(cfg.checkpoint)
     train_cfg = train_cfg_from_state(state, num_envs=1, device="cpu")
-    env = DribbleEnv(env_cfg_for(train_cfg.method, train_cfg.terrain), 1, threads=1)
-    out = export_onnx(restore_actor(state, env, cfg.checkpoint), env, train_cfg.method, cfg.out)
+    env = make_env(train_cfg, 1, threads=1)
+    method = "locomotion" if train_cfg.task == "locomotion" else train_cfg.method
+    out = export_onnx(restore_actor(state, env, cfg.checkpoint), env, method, cfg.out)
     env.close()
     print(f"wrote {out}")

@@ -89,6 +89,14 @@ def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | 
     return alg
 
 
+def make_env(cfg: TrainCfg, num_envs: int, **options: Any) -> DribbleEnv:
+    """The training env of ``cfg``'s task (locomotion, or the dribbling task of its method)."""
+    if cfg.task == "locomotion":
+        return LocomotionEnv(locomotion_cfg(cfg.terrain), num_envs, **options)
+    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
+    return DribbleEnv(env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **extra), num_envs, **options)
+
+
 def _distributed(cfg: TrainCfg) -> dict[str, int] | None:
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     if world_size <= 1:
@@ -114,14 +122,10 @@ class Trainer:
         seed = cfg.seed + self.rank
         torch.manual_seed(seed)
         np.random.seed(seed)
-        env_options = {"seed": seed, "backend": cfg.backend, "threads": cfg.threads, "device": cfg.device,
-                       "compile_math": cfg.compile}  # fmt: skip
-        if cfg.task == "locomotion":
-            self.env: DribbleEnv = LocomotionEnv(locomotion_cfg(cfg.terrain), cfg.num_envs, **env_options)
-        else:
-            options = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
-            env_cfg = env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **options)
-            self.env = DribbleEnv(env_cfg, cfg.num_envs, **env_options)
+        self.env = make_env(
+            cfg, cfg.num_envs, seed=seed, backend=cfg.backend, threads=cfg.threads, device=cfg.device,
+            compile_math=cfg.compile,
+        )  # fmt: skip
         self.alg = build_algorithm(self.env, cfg, self.multi_gpu)
         self.precision = resolve_precision(cfg.precision, cfg.device)
         """``fp32`` or ``bf16`` (autocast of the network bodies, ``learning/precision.py``)."""
