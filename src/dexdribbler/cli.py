@@ -13,6 +13,9 @@ from typing import Any
 
 import tyro
 
+EXPECTED_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, PermissionError, IsADirectoryError)
+"""What bad input raises (``CheckpointError`` is a ValueError): one line, exit 2."""
+
 
 @dataclass(frozen=True)
 class Command:
@@ -87,14 +90,26 @@ def _usage(commands: dict[tuple[str, ...], Command]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a command. Expected errors (a bad value, a missing or unusable file) print one line
+    naming the value and what is allowed, and exit 2; ``--debug`` shows the traceback instead."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     commands = _commands()
     for length in (2, 1):
         key = tuple(argv[:length])
         if key in commands:
             command = commands[key]
-            cfg = tyro.cli(command.config, args=argv[length:], prog=f"dexdribbler {' '.join(key)}")
-            command.run(cfg)
+            prog = f"dexdribbler {' '.join(key)}"
+            try:
+                cfg = tyro.cli(command.config, args=argv[length:], prog=prog)
+                command.run(cfg)
+            except EXPECTED_ERRORS as err:
+                if debug:
+                    raise
+                message = " ".join(str(err).split()) or type(err).__name__
+                print(f"{prog}: error: {message}", file=sys.stderr)
+                return 2
             return 0
     if argv and argv[0] not in ("-h", "--help"):
         print(f"dexdribbler: unknown command {' '.join(argv[:2])!r}\n", file=sys.stderr)

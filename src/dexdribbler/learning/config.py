@@ -125,7 +125,10 @@ class TrainCfg:
         terrain: training terrain.
         shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``
             (to compare the shaping forms at the same seed and budget).
-        resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG).
+        resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG);
+            ``--iterations`` is the total to reach, counted from the first iteration.
+        overwrite: empty a run folder that already holds a run before training into it (without
+            it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
         run_name: default: ``<method>_seed<seed>``.
         save_interval: checkpoint every this many iterations.
@@ -157,6 +160,7 @@ class TrainCfg:
     terrain: str = "flat"
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
+    overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None
     save_interval: int = 25

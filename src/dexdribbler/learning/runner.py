@@ -12,6 +12,9 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
+import signal
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -33,6 +36,7 @@ from dexdribbler.learning.models import EstimatorActor
 from dexdribbler.learning.ppo import EstimatorPPO
 from dexdribbler.learning.precision import autocast_bodies, resolve_precision
 from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
+from dexdribbler.learning.run_folder import RunLock, prepare_run_dir
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 from dexdribbler.utils.threads import torch_threads
@@ -120,6 +124,27 @@ class Trainer:
         self.rank = self.multi_gpu["global_rank"] if self.multi_gpu else 0
         self.quiet = quiet or self.rank != 0
         seed = cfg.seed + self.rank
+        self.run_dir = Path(cfg.log_dir) / cfg.name
+        self.lock: RunLock | None = None
+        self._stop_signal = 0
+        created = not self.run_dir.exists()
+        if self.rank == 0:  # checked before anything is built
+            prepare_run_dir(self.run_dir, resume=cfg.resume is not None, overwrite=cfg.overwrite)
+            self.lock = RunLock(self.run_dir)
+        try:
+            self._build(cfg, seed)
+        except BaseException:
+            self._abandon(created)  # a failing start leaves no half-made run folder
+            raise
+
+    def _abandon(self, created: bool) -> None:
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
+            if created:
+                shutil.rmtree(self.run_dir, ignore_errors=True)
+
+    def _build(self, cfg: TrainCfg, seed: int) -> None:
         torch.manual_seed(seed)
         np.random.seed(seed)
         self.env = make_env(
@@ -133,12 +158,16 @@ class Trainer:
             autocast_bodies(self.alg.actor, cfg.device)
             autocast_bodies(self.alg.critic, cfg.device)
             self.alg.refresh_old_policy = True
-        self.run_dir = Path(cfg.log_dir) / cfg.name
         self.iteration = 0
         self.best_reward = -math.inf
         self.rows: list[dict[str, float]] = []
         if cfg.resume:
             self._resume(cfg.resume)
+            if self.iteration >= cfg.iterations:
+                raise ValueError(
+                    f"--iterations {cfg.iterations} is not above the checkpoint's iteration {self.iteration}: "
+                    "nothing to train (--iterations is the total to reach)"
+                )
         if self.multi_gpu:
             self.alg.broadcast_parameters()
         self.writer = None
@@ -237,7 +266,8 @@ class Trainer:
         steps_per_it = (
             cfg.ppo.num_steps_per_env * cfg.num_envs * (self.multi_gpu["world_size"] if self.multi_gpu else 1)
         )
-        while self.iteration < cfg.iterations:
+        handlers = self._catch_stop_signals()
+        while self.iteration < cfg.iterations and not self._stop_signal:
             t0 = time.perf_counter()
             self.env.world.randomizer.scale = dr_scale(self.iteration, cfg.dr_curriculum_iterations)
             stats.begin()
@@ -246,7 +276,8 @@ class Trainer:
             losses = self.alg.update()
             t2 = time.perf_counter()
             self.iteration += 1
-            row = stats.row(self.iteration, self.iteration * steps_per_it, losses, collect_s=t1 - t0, update_s=t2 - t1)
+            env_steps = (self.rows[-1]["env_steps"] if self.rows else 0) + steps_per_it  # cumulative across resumes
+            row = stats.row(self.iteration, env_steps, losses, collect_s=t1 - t0, update_s=t2 - t1)
             row["steps_per_s"] = steps_per_it / (t2 - t0)
             row["learning_rate"] = self.alg.learning_rate
             row["action_std"] = float(self.alg.actor.output_std.detach().mean())
@@ -261,12 +292,35 @@ class Trainer:
                     print(format_progress(row, cfg.iterations, eta), flush=True)
                 if self.iteration % cfg.save_interval == 0 or self.iteration == cfg.iterations:
                     self._checkpoint(row)
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
         if self.rank == 0:
             self.save("last.pt")
             write_curves(self.run_dir, self.rows, cfg)
             if self.writer:
                 self.writer.close()
+        self._release()
+        if self._stop_signal:
+            if not self.quiet:
+                print(f"stopped by signal {self._stop_signal} after iteration {self.iteration}; resume with: "
+                      f"dexdribbler train --resume {self.run_dir / 'last.pt'} ...", flush=True)  # fmt: skip
+            raise SystemExit(128 + self._stop_signal)
         return self.rows
+
+    def _catch_stop_signals(self) -> dict[int, Any]:
+        """SIGINT and SIGTERM end the run after the current iteration (checkpoint, curves, exit
+        130 or 143); returns the previous handlers. A second signal stops at once."""
+
+        def stop(signum: int, _frame: object) -> None:
+            if self._stop_signal:
+                raise KeyboardInterrupt
+            self._stop_signal = signum
+            if not self.quiet:
+                print(f"signal {signum}: finishing iteration {self.iteration + 1}, then saving", flush=True)
+
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {signum: signal.signal(signum, stop) for signum in (signal.SIGINT, signal.SIGTERM)}
 
     def _checkpoint(self, row: dict[str, float]) -> None:
         self.save(f"model_{self.iteration}.pt")
@@ -288,8 +342,14 @@ class Trainer:
         for key, value in env_log.items():
             self.writer.add_scalar(key, value, it)
 
+    def _release(self) -> None:
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
+
     def close(self) -> None:
         self.env.close()
+        self._release()
 
 
 def run_train(cfg: TrainCfg) -> Path:
@@ -305,4 +365,5 @@ def run_train(cfg: TrainCfg) -> Path:
 def main(cfg: TrainCfg) -> None:
     run_dir = run_train(cfg)
     if int(os.environ.get("RANK", "0")) == 0:
-        print(f"run written to {run_dir} (curves.png, curves.csv, summary.md, last.pt, best.pt)")
+        names = [n for n in ("curves.png", "curves.csv", "summary.md", "last.pt", "best.pt") if (run_dir / n).exists()]
+        print(f"run written to {run_dir} ({', '.join(names)})")
