@@ -127,6 +127,9 @@ class TrainCfg:
             (to compare the shaping forms at the same seed and budget).
         resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG);
             ``--iterations`` is the total to reach, counted from the first iteration.
+        init: start the networks from a trained policy of this or another task (a checkpoint,
+            a policy file or ``pretrained:NAME``): matching inputs and outputs by name, new
+            inputs at zero weight (``learning/transfer.py``); the optimiser starts fresh.
         overwrite: empty a run folder that already holds a run before training into it (without
             it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
@@ -160,6 +163,7 @@ class TrainCfg:
     terrain: str = "flat"
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
+    init: str | None = None
     overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None

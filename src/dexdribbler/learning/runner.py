@@ -37,6 +37,7 @@ from dexdribbler.learning.ppo import EstimatorPPO
 from dexdribbler.learning.precision import autocast_bodies, resolve_precision
 from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
 from dexdribbler.learning.run_folder import RunLock, prepare_run_dir
+from dexdribbler.learning.transfer import warm_start
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 from dexdribbler.utils.threads import torch_threads
@@ -161,6 +162,10 @@ class Trainer:
         self.iteration = 0
         self.best_reward = -math.inf
         self.rows: list[dict[str, float]] = []
+        if cfg.init and not cfg.resume:
+            report = warm_start(self.alg, self.env, cfg.init)
+            if not self.quiet:
+                print(f"networks from {cfg.init}: {report}", flush=True)
         if cfg.resume:
             self._resume(cfg.resume)
             if self.iteration >= cfg.iterations:

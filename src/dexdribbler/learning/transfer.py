@@ -1,0 +1,128 @@
+"""Warm starts: a new run's networks from a trained policy of another task (``train --init``).
+
+The locomotion policy and the dribbling policies share the proprioceptive slots of their step
+observation (``tasks/locomotion.py``) and the body-state targets of their estimators. Every
+input and output is matched by *name* through the two observation layouts:
+
+- each linear layer that reads an observation group (the actor's and the estimator's first
+  layers over the history, the critic's first layer) takes P's weight columns for the
+  blocks both layouts name with the same width, at every history step; columns P did not
+  have (the ball terms, the ball command) start at **zero weight**, so the new inputs do not
+  change the behaviour until training gives them weight;
+- the actor's inputs from the estimate z_t likewise: the body-state targets carry over,
+  the new targets (DR parameters, ball state, prediction) enter at zero weight;
+- the estimator's output rows of shared targets carry over, new rows keep their fresh
+  initialisation; hidden layers, the action layer and the action std are copied as they are;
+- the running normalisers carry their mean and variance for the shared columns (new columns
+  start at mean 0, variance 1).
+
+So at step 0 the new actor outputs what P outputs for the same proprioceptive history when
+P's own further inputs (the locomotion command) sit at their running mean, whatever the new
+inputs hold: a dribbler warm-started from the locomotion policy starts as that policy
+commanded with its mean command, a trot in place (``tests/learning/test_transfer.py``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+Layout = list[tuple[str, slice]]
+
+
+def column_map(
+    new: Layout, old: Layout, repeats: int = 1, new_width: int = 0, old_width: int = 0
+) -> list[tuple[int, int]]:
+    """(new column, old column) pairs of the blocks both layouts name with the same width,
+    repeated ``repeats`` times with strides ``new_width`` / ``old_width`` (history steps)."""
+    old_by_name = {name: sl for name, sl in old}
+    pairs = []
+    for name, sl in new:
+        match = old_by_name.get(name)
+        if match is None or match.stop - match.start != sl.stop - sl.start:
+            continue
+        for step in range(repeats):
+            columns = zip(range(sl.start, sl.stop), range(match.start, match.stop), strict=True)
+            pairs += [(step * new_width + c, step * old_width + o) for c, o in columns]
+    return pairs
+
+
+def _copy_columns(target: torch.Tensor, source: torch.Tensor, pairs: list[tuple[int, int]], fill: float | None) -> None:
+    """target[..., new] = source[..., old] for the pairs; with ``fill``, every other column = fill."""
+    if fill is not None:
+        target.fill_(fill)
+    if pairs:
+        new, old = (torch.tensor(p) for p in zip(*pairs, strict=True))
+        target[..., new] = source[..., old].to(target.dtype)
+
+
+def _copy_normalizer(new: dict[str, torch.Tensor], old: dict[str, torch.Tensor], prefix: str, pairs) -> None:
+    for stat in ("_mean", "_var", "_std"):
+        _copy_columns(new[prefix + stat], old[prefix + stat], pairs, 0.0 if stat == "_mean" else 1.0)
+    new[prefix + "count"] = old[prefix + "count"].clone()
+
+
+def transfer_actor(actor: nn.Module, old_state: dict[str, torch.Tensor], new_layout: dict, old_layout: dict) -> None:
+    """Initialise ``actor`` (an ``EstimatorActor``) from another task's actor state (see module
+    docstring). Layouts: ``observation_layout()`` of the new env and the one saved with P."""
+    state = {k: v.clone() for k, v in actor.state_dict().items()}
+    steps = actor.obs_dim // actor.step_obs_dim
+    old_step = old_state["obs_normalizer._mean"].shape[-1] // steps
+    history = column_map(new_layout["policy_step"], old_layout["policy_step"], steps, actor.step_obs_dim, old_step)
+    targets = column_map(new_layout["estimator"], old_layout["estimator"])
+    obs_dim, old_obs_dim = actor.obs_dim, old_state["obs_normalizer._mean"].shape[-1]
+    if actor.actor_input != "history":
+        raise ValueError("warm starts need --model.actor-input history (the layout of both actors)")
+    _copy_normalizer(state, old_state, "obs_normalizer.", history)
+    _copy_normalizer(state, old_state, "target_normalizer.", targets)
+    # actor input: [history, z]
+    latent = history + [(obs_dim + n, old_obs_dim + o) for n, o in targets]
+    _copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], latent, 0.0)
+    _copy_columns(state["estimator.0.weight"], old_state["estimator.0.weight"], history, 0.0)
+    last = max(int(k.split(".")[1]) for k in state if k.startswith("estimator.") and k.endswith(".weight"))
+    for name in (f"estimator.{last}.weight", f"estimator.{last}.bias"):
+        rows_new, rows_old = state[name].movedim(0, -1), old_state[name].movedim(0, -1)
+        _copy_columns(rows_new, rows_old, targets, None)  # new targets keep their fresh rows
+        state[name] = rows_new.movedim(-1, 0)
+    for key, value in old_state.items():
+        first = key.startswith(("mlp.0.", "estimator.0.")) and key.endswith("weight")
+        shared = key in state and state[key].shape == value.shape and "normalizer" not in key
+        if shared and not first and not key.startswith(f"estimator.{last}."):
+            state[key] = value.clone()
+    for key in ("mlp.0.bias", "estimator.0.bias"):
+        state[key] = old_state[key].clone()
+    actor.load_state_dict(state)
+
+
+def transfer_critic(
+    critic: nn.Module, old_state: dict[str, torch.Tensor], new_layout: Layout, old_layout: Layout
+) -> None:
+    """The critic likewise: its first layer by named columns, the rest copied where shapes match."""
+    state = {k: v.clone() for k, v in critic.state_dict().items()}
+    pairs = column_map(new_layout, old_layout)
+    _copy_normalizer(state, old_state, "obs_normalizer.", pairs)
+    _copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], pairs, 0.0)
+    for key, value in old_state.items():
+        if key in state and key != "mlp.0.weight" and "normalizer" not in key and state[key].shape == value.shape:
+            state[key] = value.clone()
+    critic.load_state_dict(state)
+
+
+def warm_start(alg: Any, env: Any, source: str) -> dict[str, Any]:
+    """Load ``source`` (checkpoint, policy file or ``pretrained:NAME``) into ``alg``'s networks
+    for ``env``; returns what was transferred (for the log)."""
+    from dexdribbler.learning.checkpoint import load_checkpoint
+
+    state = load_checkpoint(source)
+    layout = env.observation_layout()
+    transfer_actor(alg.actor, state["actor"], layout, state["layout"])
+    report = {"actor": True, "critic": False}
+    if "critic" in state:
+        transfer_critic(alg.critic, state["critic"], layout["critic"], state["layout"]["critic"])
+        report["critic"] = True
+    shared = column_map(layout["policy_step"], state["layout"]["policy_step"])
+    report["shared_step_slots"] = len(shared)
+    report["shared_estimator_targets"] = len(column_map(layout["estimator"], state["layout"]["estimator"]))
+    return report
