@@ -44,7 +44,9 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
     new = Trainer(
         tiny_cfg(tmp_path, method=method, init=str(locomotion_run), iterations=1, precision="fp32"), quiet=True
     )
-    old_cfg = tiny_cfg(tmp_path, task="locomotion", resume=str(locomotion_run), iterations=3, run_name="o", precision="fp32")
+    old_cfg = tiny_cfg(
+        tmp_path, task="locomotion", resume=str(locomotion_run), iterations=3, run_name="o", precision="fp32"
+    )
     old = Trainer(old_cfg, quiet=True)
     new_actor, old_actor = new.alg.actor.eval(), old.alg.actor.eval()
     steps = 25
