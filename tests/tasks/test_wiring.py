@@ -1,0 +1,173 @@
+"""How the env puts its parts together, pinned against values computed here by hand: frames of
+the critic and estimator blocks, each termination cause, the observation noise per term."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.tasks.observations import POLICY_TERMS
+
+YAW = 0.7
+BASE_VEL_W = np.array([0.5, -0.2, 0.05])
+BASE_ANG_VEL_B = np.array([0.1, -0.2, 0.3])
+BALL_OFFSET_W = np.array([0.6, 0.3])
+BALL_VEL_W = np.array([0.4, 0.1])
+
+
+def _env(num_envs: int = 2, **overrides: object) -> DribbleEnv:
+    world = WorldCfg(randomization=DomainRandCfg(enabled=False))
+    return DribbleEnv(DribbleEnvCfg(world=world, **overrides), num_envs, seed=0, threads=1)  # type: ignore[arg-type]
+
+
+def _rot_inv(yaw: float) -> np.ndarray:
+    """World -> yaw frame (the body frame of a level base)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _hand_set_state(env: DribbleEnv) -> None:
+    """Env 0: level base at heading YAW, moving and turning, the ball offset and rolling."""
+    w = env.world
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    b, bv, c, cv = w.index.base_qpos.start, w.index.base_qvel.start, w.index.ball_qpos.start, w.index.ball_qvel.start
+    qpos[0, b + 3 : b + 7] = torch.tensor([math.cos(YAW / 2), 0.0, 0.0, math.sin(YAW / 2)], dtype=qpos.dtype)
+    qvel[0, bv : bv + 3] = torch.from_numpy(BASE_VEL_W)
+    qvel[0, bv + 3 : bv + 6] = torch.from_numpy(BASE_ANG_VEL_B)
+    qpos[0, c : c + 2] = qpos[0, b : b + 2] + torch.from_numpy(BALL_OFFSET_W)
+    qvel[0, cv : cv + 6] = 0.0
+    qvel[0, cv : cv + 2] = torch.from_numpy(BALL_VEL_W)
+    w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
+    env.reset_history()
+
+
+def _block(env: DribbleEnv, group: str, name: str, values: torch.Tensor) -> np.ndarray:
+    sl = dict(env.observation_layout()[group])[name]
+    return values[0, sl].double().numpy()
+
+
+def test_critic_and_estimator_blocks_are_in_the_body_frame() -> None:
+    env = _env(observations=ObservationCfg(noise_level=0.0))
+    _hand_set_state(env)
+    obs = env.get_observations()
+    r = _rot_inv(YAW)
+    base_w = env.world.base_pos_w[0].numpy()
+    ball_w = env.world.ball_pos_w[0].numpy()
+    ball_b = r @ (ball_w - base_w)
+    ball_v_b = r @ np.append(BALL_VEL_W, 0.0)
+    critic, estimator = obs["critic"], obs["estimator"]
+    np.testing.assert_allclose(_block(env, "critic", "base_lin_vel_b", critic), r @ BASE_VEL_W, atol=1e-5)
+    np.testing.assert_allclose(_block(env, "critic", "base_ang_vel_b", critic), BASE_ANG_VEL_B, atol=1e-5)
+    np.testing.assert_allclose(_block(env, "critic", "base_height", critic), [base_w[2]], atol=1e-5)
+    for lag in range(3):  # every lag slot holds the ball state now (just filled)
+        np.testing.assert_allclose(
+            _block(env, "critic", f"ball_pos_vel_b_lag{lag}", critic), np.concatenate([ball_b, ball_v_b]), atol=1e-5
+        )
+    np.testing.assert_allclose(_block(env, "estimator", "ball_pos_b", estimator), ball_b, atol=1e-5)
+    np.testing.assert_allclose(_block(env, "estimator", "ball_vel_b", estimator), ball_v_b, atol=1e-5)
+    drag = env.world.randomizer.params.ball_drag[0, 0]
+    gains = [(1 - math.exp(-drag * k * env.dt_s)) / drag if abs(drag) > 1e-9 else k * env.dt_s for k in (1, 2)]
+    predicted = np.concatenate([ball_b + ball_v_b * g for g in gains])
+    np.testing.assert_allclose(_block(env, "estimator", "ball_pos_pred_b", estimator), predicted, atol=1e-5)
+    # the policy's ball is the lagged observation with z = 0; the yaw is the heading
+    step = obs["policy"].reshape(env.num_envs, 25, -1)[:, -1]
+    np.testing.assert_allclose(_block(env, "policy_step", "ball_pos_b", step), [*ball_b[:2], 0.0], atol=1e-5)
+    np.testing.assert_allclose(_block(env, "policy_step", "body_yaw_w", step), [YAW], atol=1e-5)
+    np.testing.assert_allclose(_block(env, "critic", "dr/ball_drag", critic), [drag], atol=1e-6)
+    env.close()
+
+
+def _ends(env: DribbleEnv, edit) -> tuple[bool, dict]:
+    w = env.world
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    edit(env, qpos, qvel)
+    w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
+    _, _, dones, extras = env.step(torch.zeros(env.num_envs, 12))
+    return bool(dones[0]), extras["log"]
+
+
+def _ball_at(dx: float, dy: float):
+    def edit(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        b, c, cv = env.world.index.base_qpos.start, env.world.index.ball_qpos.start, env.world.index.ball_qvel.start
+        qpos[0, c : c + 2] = qpos[0, b : b + 2] + torch.tensor([dx, dy], dtype=qpos.dtype)
+        qvel[0, cv : cv + 6] = 0.0
+
+    return edit
+
+
+def _ball_moving(vx: float, vy: float):
+    def edit(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        cv = env.world.index.ball_qvel.start
+        qvel[0, cv : cv + 6] = 0.0
+        qvel[0, cv : cv + 2] = torch.tensor([vx, vy], dtype=qvel.dtype)
+
+    return edit
+
+
+def _trunk_down(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+    b = env.world.index.base_qpos.start
+    qpos[0, b + 2] = 0.055  # upside down, the trunk resting on the floor
+    qpos[0, b + 3 : b + 7] = torch.tensor([0.0, 1.0, 0.0, 0.0], dtype=qpos.dtype)
+    qvel[0, :] = 0.0
+
+
+@pytest.mark.parametrize(
+    ("edit", "cause", "ends"),
+    [
+        (_ball_at(0.0, -3.2), "ball_too_far", True),
+        (_ball_at(-3.2, 0.0), "ball_too_far", True),
+        (_ball_at(2.0, -2.0), "ball_too_far", False),  # 2.83 m: inside
+        (_ball_moving(-3.3, 0.0), "ball_too_fast", True),
+        (_ball_moving(0.0, 3.3), "ball_too_fast", True),
+        (_ball_moving(-2.5, 2.5), "ball_too_fast", False),  # each component under 3 m/s
+        (_trunk_down, "illegal_contact", True),
+    ],
+)
+def test_each_cause_ends_the_episode_when_and_only_when_it_should(edit, cause: str, ends: bool) -> None:
+    env = _env()
+    env.step(torch.zeros(2, 12))
+    done, log = _ends(env, edit)
+    assert done == ends
+    if ends:
+        assert log[f"Episode_Termination/{cause}"] == 1.0
+        others = {"illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out"} - {cause}
+        assert all(log[f"Episode_Termination/{o}"] == 0.0 for o in others)
+    env.close()
+
+
+def test_the_timeout_ends_every_episode_at_its_length_and_is_not_a_failure() -> None:
+    env = _env(episode_length_s=0.1)
+    ends = []
+    for _ in range(5):
+        _, _, dones, extras = env.step(torch.zeros(2, 12))
+        ends.append(bool(dones.all()))
+    assert ends == [False, False, False, False, True] and extras["time_outs"].all()
+    assert extras["log"]["Episode_Termination/time_out"] == 2.0
+
+
+def test_policy_noise_has_each_terms_amplitude_and_the_other_groups_none() -> None:
+    env = _env(num_envs=4)
+    draws = torch.stack([env.get_observations()["policy"].reshape(4, 25, -1)[:, -1].clone() for _ in range(300)])
+    critic = torch.stack([env.get_observations()["critic"].clone() for _ in range(3)])
+    estimator = torch.stack([env.get_observations()["estimator"].clone() for _ in range(3)])
+    spread = (draws.amax(dim=0) - draws.amin(dim=0)).amax(dim=0) / 2  # half-width per value
+    start = 0
+    for term in POLICY_TERMS:
+        half = spread[start : start + term.width]
+        # uniform in [-n, n]: 300 draws reach within 2 % of the edges
+        torch.testing.assert_close(half, torch.full_like(half, term.noise), atol=0.02 * term.noise + 1e-7, rtol=0)
+        start += term.width
+    assert (critic == critic[0]).all() and (estimator == estimator[0]).all()
+    quiet = _env(num_envs=4, observations=ObservationCfg(noise_level=0.0))
+    obs = quiet.get_observations()
+    step = obs["policy"].reshape(4, 25, -1)[:, -1]
+    torch.testing.assert_close(step, obs["critic"][:, : step.shape[1]], atol=0, rtol=0)
+    env.close()
+    quiet.close()
