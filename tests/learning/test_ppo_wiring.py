@@ -1,0 +1,86 @@
+"""The PPO update with the estimator: rsl-rl's update when the estimator loss is off, and the
+estimator learns when it is on (a sign error in the surrogate fails here)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+from rsl_rl.algorithms import PPO
+
+from dexdribbler.learning.progress import IterationStats
+from dexdribbler.learning.runner import Trainer
+from tests.learning.helpers import tiny_cfg
+
+
+@pytest.fixture
+def rollout(tmp_path: Path):
+    trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16), quiet=True)
+    alg = trainer.alg
+    alg.train_mode()
+    stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
+    stats.begin()
+    trainer.collect(trainer.env.get_observations(), stats)
+    yield trainer, copy.deepcopy(alg.storage), copy.deepcopy((alg.actor.state_dict(), alg.critic.state_dict()))
+    trainer.close()
+
+
+def _restore(alg, storage, weights) -> None:
+    alg.storage = copy.deepcopy(storage)
+    alg.actor.load_state_dict(weights[0])
+    alg.critic.load_state_dict(weights[1])
+    alg.optimizer = torch.optim.Adam([*alg.actor.parameters(), *alg.critic.parameters()], lr=1e-3)
+    alg.learning_rate = 1e-3
+
+
+def _params(alg) -> torch.Tensor:
+    return torch.cat([p.detach().flatten().clone() for p in [*alg.actor.parameters(), *alg.critic.parameters()]])
+
+
+def test_without_the_estimator_loss_the_update_is_rsl_rls(rollout) -> None:
+    trainer, storage, weights = rollout
+    alg = trainer.alg
+    alg.estimator_loss_coef = 0.0
+    _restore(alg, storage, weights)
+    torch.manual_seed(5)
+    ours = alg.update()
+    after_ours = _params(alg)
+    _restore(alg, storage, weights)
+    torch.manual_seed(5)
+    theirs = PPO.update(alg)
+    torch.testing.assert_close(_params(alg), after_ours, atol=1e-6, rtol=1e-5)
+    assert ours["surrogate"] == pytest.approx(theirs["surrogate"], rel=1e-5, abs=1e-7)
+    assert ours["value"] == pytest.approx(theirs["value"], rel=1e-5)
+    _restore(alg, storage, weights)
+    assert not torch.allclose(after_ours, _params(alg))  # the update did move the weights
+
+
+def _estimator_mse(alg, storage) -> float:
+    obs = storage.observations.flatten(0, 1)
+    with torch.no_grad():
+        alg.actor(obs)
+        return float(alg.actor.estimator_losses({})[0])
+
+
+def test_the_estimator_loss_falls_and_its_weights_move(tmp_path: Path) -> None:
+    from dexdribbler.learning.config import ModelCfg
+
+    model = ModelCfg(actor_hidden_dims=(32, 16), critic_hidden_dims=(32, 16), estimator_hidden_dims=(32,),
+                     obs_normalization=False)  # fmt: skip
+    trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16, model=model), quiet=True)
+    alg = trainer.alg
+    alg.train_mode()
+    stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
+    stats.begin()
+    trainer.collect(trainer.env.get_observations(), stats)
+    storage = copy.deepcopy(alg.storage)
+    before = {k: v.clone() for k, v in alg.actor.state_dict().items()}
+    first = _estimator_mse(alg, storage)
+    for _ in range(5):
+        alg.storage = copy.deepcopy(storage)
+        alg.update()
+    assert _estimator_mse(alg, storage) < 0.9 * first
+    assert all(not torch.equal(v, before[k]) for k, v in alg.actor.state_dict().items() if k.startswith("estimator."))
+    trainer.close()
