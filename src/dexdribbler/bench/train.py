@@ -23,7 +23,8 @@ class BenchTrainCfg:
     """Options of ``dexdribbler bench train``.
 
     Attributes:
-        method: preset.
+        task: ``dribble`` or ``locomotion``.
+        method: preset (dribbling).
         num_envs: parallel envs.
         iterations: measured iterations (after one warm-up iteration).
         threads: physics threads (default: all cores).
@@ -31,9 +32,13 @@ class BenchTrainCfg:
         backend: physics backend (cpu or warp; warp needs ``--device cuda``).
         ppo: PPO settings (default: the CPU profile).
         compile: compile the env's step math, as training does (the compile falls in the warm-up).
+        precision: network arithmetic as in training (``auto``, ``fp32``, ``bf16``), or
+            ``compare``: fp32 and bf16 one after the other in this process, with the update's
+            speed-up.
         json: print one JSON object.
     """
 
+    task: Literal["dribble", "locomotion"] = "dribble"
     method: str = "dexdribbler"
     num_envs: int = 1024
     iterations: int = 3
@@ -42,19 +47,31 @@ class BenchTrainCfg:
     backend: Literal["cpu", "warp"] = "cpu"
     ppo: PPOCfg = field(default_factory=cpu_ppo)
     compile: bool = COMPILE_DEFAULT
+    precision: Literal["auto", "fp32", "bf16", "compare"] = "auto"
     json: bool = False
 
 
 def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
+    if cfg.precision == "compare":
+        results = {p: _run(cfg, p) for p in ("fp32", "bf16")}
+        speedup = (
+            results["fp32"]["breakdown_s_per_iteration"]["update"]
+            / results["bf16"]["breakdown_s_per_iteration"]["update"]
+        )  # type: ignore[index]
+        return {**results["bf16"], "precision": "compare", "fp32": results["fp32"], "update_speedup_bf16": speedup}
+    return _run(cfg, cfg.precision)
+
+
+def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
     from dexdribbler.learning.runner import Trainer
 
     if cfg.iterations < 1:
         raise ValueError(f"--iterations must be >= 1, got {cfg.iterations}")
     with tempfile.TemporaryDirectory() as tmp:
         train = TrainCfg(
-            method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1, threads=cfg.threads,
-            device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo, save_interval=10**6,
-            compile=cfg.compile,
+            task=cfg.task, method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1,
+            threads=cfg.threads, device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo,
+            save_interval=10**6, compile=cfg.compile, precision=precision,  # type: ignore[arg-type]
         )  # fmt: skip
         trainer = Trainer(train, quiet=True)
         physics = {"s": 0.0}
@@ -75,6 +92,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         rows = trainer.learn()[1:]
         wall = time.perf_counter() - start
         compiled = trainer.env.math_compiled
+        resolved = trainer.precision
         trainer.close()
     steps = cfg.iterations * cfg.num_envs * cfg.ppo.num_steps_per_env
     env_s = sum(r["env_s"] for r in rows)
@@ -88,6 +106,8 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
             "update": sum(r["update_s"] for r in rows) / cfg.iterations,
         },
         "compiled": compiled,
+        "precision": resolved,
+        "update_s_per_iteration": sum(r["update_s"] for r in rows) / cfg.iterations,
         "settings": asdict(cfg),
     }
 
@@ -98,6 +118,8 @@ def main(cfg: BenchTrainCfg) -> dict[str, object]:
         print(json.dumps(result))
     else:
         b = result["breakdown_s_per_iteration"]
-        print(f"{result['env_steps_per_s']:.0f} env steps/s end to end; per iteration (s): "
+        print(f"{result['env_steps_per_s']:.0f} env steps/s end to end ({result['precision']}); per iteration (s): "
               + ", ".join(f"{k} {v:.2f}" for k, v in b.items()))  # type: ignore[union-attr]  # fmt: skip
+        if "update_speedup_bf16" in result:
+            print(f"update {result['update_speedup_bf16']:.2f}x faster in bf16 than fp32")
     return result
