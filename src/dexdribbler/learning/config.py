@@ -92,6 +92,20 @@ class PPOCfg:
     use_clipped_value_loss: bool = True
     estimator_loss_coef: float = 1.0
 
+    def __post_init__(self) -> None:
+        for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--ppo.{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        for name in ("learning_rate", "desired_kl", "clip_param", "max_grad_norm"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"--ppo.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        for name in ("gamma", "lam"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"--ppo.{name} must be in [0, 1], got {getattr(self, name)}")
+        for name in ("value_loss_coef", "entropy_coef", "estimator_loss_coef"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"--ppo.{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+
 
 def cpu_ppo() -> PPOCfg:
     """The measured CPU default: one pass over each rollout in 4 mini-batches.

@@ -74,6 +74,13 @@ class RewardCfg:
     collision_threshold_n: float = 0.1
     soft_joint_limit: float = 0.9
 
+    def __post_init__(self) -> None:
+        for name in ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.soft_joint_limit <= 1:
+            raise ValueError(f"--rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
+
 
 def tracking_contacts_shaped_force(
     foot_force: torch.Tensor, desired_contact: torch.Tensor, sigma: float
