@@ -63,11 +63,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         with torch.serialization.safe_globals(SAFE_GLOBALS):
             state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        if "Unsupported global" in str(err):
-            name = str(err).split("GLOBAL ", 1)[-1].split(" ", 1)[0]
+        if "Weights only load failed" in str(err) or "Unsupported" in str(err):
+            found = str(err).split("GLOBAL ", 1)[-1].split(" ", 1)[0] if "GLOBAL " in str(err) else "pickle opcodes"
             raise CheckpointError(
-                f"checkpoint {str(path)!r} refused: it holds {name}, which is not on the allow-list of tensors, "
-                "numpy arrays and plain data (loading it could run code)"
+                f"checkpoint {str(path)!r} refused: it holds {found} outside the allow-list of tensors, numpy "
+                "arrays and plain data (loading it could run code)"
             ) from err
         raise CheckpointError(f"checkpoint {str(path)!r} is corrupted or not a torch file: {err}") from err
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as err:
