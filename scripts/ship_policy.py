@@ -4,8 +4,10 @@
         --command "dexdribbler train --task locomotion ..." --figures eval_track/track.json
 
 Writes ``src/dexdribbler/pretrained/<name>.pt`` (weights, normalisers, configs, layout: plain
-data), ``<name>.onnx`` (``dexdribbler export``) and the entry of ``manifest.json`` (file,
-sha256, training command, training iteration and wall time, the figures of the given JSON).
+data) and its entry in ``manifest.json`` (file, sha256, training command, training iteration
+and wall time, the figures of the given JSON). The ONNX graph is not committed (another 5.7 MB
+a policy): ``dexdribbler export --checkpoint pretrained:<name>`` writes it from the file, and
+this script checks that it exports.
 """
 
 from __future__ import annotations
@@ -13,11 +15,12 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import tempfile
 from pathlib import Path
 
 from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor, train_cfg_from_state
 from dexdribbler.learning.export import export_onnx
-from dexdribbler.learning.policy_file import sha256, write_policy_file
+from dexdribbler.learning.policy_file import write_policy_file
 from dexdribbler.learning.runner import make_env
 from dexdribbler.utils.atomic import write_json_atomic
 
@@ -37,7 +40,9 @@ def main() -> None:
     train_cfg = train_cfg_from_state(state, num_envs=1, device="cpu")
     env = make_env(train_cfg, 1, threads=1)
     method = "locomotion" if train_cfg.task == "locomotion" else train_cfg.method
-    export_onnx(restore_actor(state, env, args.checkpoint), env, method, PRETRAINED / f"{args.name}.onnx")
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx_path = export_onnx(restore_actor(state, env, args.checkpoint), env, method, Path(tmp) / "policy.onnx")
+        onnx_mb = onnx_path.stat().st_size / 1e6
     env.close()
     curves = Path(args.checkpoint).parent / "curves.csv"
     rows = list(csv.DictReader(curves.open())) if curves.is_file() else []
@@ -46,9 +51,8 @@ def main() -> None:
     manifest = json.loads(manifest_path.read_text())
     manifest[args.name] = {
         "file": policy_path.name,
-        "onnx": f"{args.name}.onnx",
         "sha256": digest,
-        "onnx_sha256": sha256(PRETRAINED / f"{args.name}.onnx"),
+        "onnx_export_mb": round(onnx_mb, 1),
         "task": train_cfg.task,
         "method": method,
         "command": args.command,

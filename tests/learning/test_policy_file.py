@@ -41,8 +41,7 @@ def test_a_policy_file_acts_like_its_checkpoint(tmp_path: Path) -> None:
     assert "optimizer" not in state and "critic" not in state
     obs = trainer.env.get_observations()
     expected = load_policy(checkpoint, trainer.env)(obs)
-    # float16 weight matrices: the same actions to about 1e-3
-    torch.testing.assert_close(load_policy(tmp_path / "policy.pt", trainer.env)(obs), expected, atol=5e-3, rtol=0)
+    torch.testing.assert_close(load_policy(tmp_path / "policy.pt", trainer.env)(obs), expected, atol=0, rtol=0)
     trainer.close()
 
 

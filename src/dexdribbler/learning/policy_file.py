@@ -3,9 +3,9 @@
 A policy file holds the actor (networks, the estimator and every normaliser), the training
 and env configs and the observation layout: tensors and plain data only, so ``torch.load``
 reads it with ``weights_only=True`` (no pickle code runs). No critic, no optimiser state.
-Weight matrices are stored in float16 and read back as float32 (the paper's networks: 2.9
-instead of 5.7 MB; normalisers and the action std stay float32); the actions then differ
-from the checkpoint's by about 1e-3 (``tests/learning/test_policy_file.py``).
+Weights stay float32 (the paper's three networks' actor and estimator: 5.7 MB; float16
+weights changed a briefly trained policy's actions by up to 0.26, through normalised inputs
+of near-constant columns).
 Shipped files live in ``dexdribbler/pretrained/`` beside ``manifest.json``, which gives each
 file's SHA-256 (checked on every load), the command that trained it and its evaluation
 figures; ``pretrained:NAME`` names them wherever a policy or a checkpoint is accepted.
@@ -40,7 +40,7 @@ def write_policy_file(checkpoint: dict[str, Any], out: str | Path) -> str:
     """Write the acting part of a checkpoint state to ``out``; returns its SHA-256."""
     state = {
         "format": FORMAT,
-        "actor": {k: _compact(k, v) for k, v in checkpoint["actor"].items()},
+        "actor": {k: v.detach().cpu().clone() for k, v in checkpoint["actor"].items()},
         "train_cfg": checkpoint["train_cfg"],
         "env_cfg": checkpoint["env_cfg"],
         "layout": _plain_layout(checkpoint["layout"]),
@@ -49,14 +49,6 @@ def write_policy_file(checkpoint: dict[str, Any], out: str | Path) -> str:
     with atomic_path(out) as tmp:
         torch.save(state, tmp)
     return sha256(out)
-
-
-def _compact(name: str, value: torch.Tensor) -> torch.Tensor:
-    """float16 for the large weight matrices, float32 for everything else."""
-    value = value.detach().cpu().clone()
-    if value.dtype == torch.float32 and value.dim() == 2 and "normalizer" not in name and value.numel() > 4096:
-        return value.half()
-    return value
 
 
 def sha256(path: str | Path) -> str:
@@ -94,5 +86,4 @@ def read_policy_file(path: str | Path) -> dict[str, Any] | None:
         return None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         return None
-    actor = {k: v.float() if v.dtype == torch.float16 else v for k, v in state["actor"].items()}
-    return {**state, "actor": actor, "layout": layout_slices(state["layout"])}
+    return {**state, "layout": layout_slices(state["layout"])}
