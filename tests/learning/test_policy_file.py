@@ -39,9 +39,9 @@ def test_a_policy_file_acts_like_its_checkpoint(tmp_path: Path) -> None:
     assert (tmp_path / "policy.pt").stat().st_size < checkpoint.stat().st_size  # no critic, no optimiser
     state = load_checkpoint(tmp_path / "policy.pt")
     assert "optimizer" not in state and "critic" not in state
-    obs = trainer.env.get_observations()
-    expected = load_policy(checkpoint, trainer.env)(obs)
-    torch.testing.assert_close(load_policy(tmp_path / "policy.pt", trainer.env)(obs), expected, atol=0, rtol=0)
+    from_checkpoint, from_file = load_policy(checkpoint, trainer.env), load_policy(tmp_path / "policy.pt", trainer.env)
+    obs = trainer.env.get_observations().clone()  # a view of the history otherwise
+    torch.testing.assert_close(from_file(obs), from_checkpoint(obs), atol=0, rtol=0)
     trainer.close()
 
 

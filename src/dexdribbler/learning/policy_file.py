@@ -3,9 +3,8 @@
 A policy file holds the actor (networks, the estimator and every normaliser), the training
 and env configs and the observation layout: tensors and plain data only, so ``torch.load``
 reads it with ``weights_only=True`` (no pickle code runs). No critic, no optimiser state.
-Weights stay float32 (the paper's three networks' actor and estimator: 5.7 MB; float16
-weights changed a briefly trained policy's actions by up to 0.26, through normalised inputs
-of near-constant columns).
+Weights are stored as trained, float32 (the paper's actor and estimator: 5.7 MB), so a
+policy file acts exactly like its checkpoint.
 Shipped files live in ``dexdribbler/pretrained/`` beside ``manifest.json``, which gives each
 file's SHA-256 (checked on every load), the command that trained it and its evaluation
 figures; ``pretrained:NAME`` names them wherever a policy or a checkpoint is accepted.
