@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Literal
 
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.robots import get_robot
@@ -16,34 +17,45 @@ class DescribeCfg:
 
     Attributes:
         robot: robot registry name.
+        task: ``dribble`` or ``locomotion``: whose observation layout and reward terms to print.
         xml: print the compiled scene's MJCF instead of the tables.
     """
 
     robot: str = "go1"
+    task: Literal["dribble", "locomotion"] = "dribble"
     xml: bool = False
 
 
-def describe_task() -> str:
-    """Observation layout (name, slice, scale, noise) and reward terms with scales."""
+def describe_task(task: str = "dribble") -> str:
+    """Observation layout (name, slice; scale and noise of the policy step) and reward terms."""
     from dexdribbler.tasks.config import DribbleEnvCfg
     from dexdribbler.tasks.env import DribbleEnv
-    from dexdribbler.tasks.layout import critic_terms, estimator_terms
-    from dexdribbler.tasks.observations import POLICY_TERMS, layout
+    from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
+    from dexdribbler.tasks.observations import layout
 
-    cfg = DribbleEnvCfg()
-    env = DribbleEnv(cfg, 1, threads=1)
+    env = (
+        LocomotionEnv(locomotion_cfg(), 1, threads=1)
+        if task == "locomotion"
+        else DribbleEnv(DribbleEnvCfg(), 1, threads=1)
+    )
+    cfg = env.cfg
     hist = cfg.observations.history_length
-    lines = [f"observation group 'policy': {hist} steps x 49 (oldest first); one step:"]
-    groups = (("", POLICY_TERMS), ("critic", critic_terms(env)), ("estimator", estimator_terms(env)))
-    for title, terms in groups:
-        if title:
-            lines += ["", f"observation group {title!r}:"]
-        lines.append(f"  {'name':<28} {'slice':>9} {'scale':>6} {'noise':>6}  unit")
-        for name, sl, term in layout(terms):
-            lines.append(f"  {name:<28} {f'{sl.start}:{sl.stop}':>9} {term.scale:>6g} {term.noise:>6g}  {term.unit}")
-    lines += ["", f"reward terms (x dt = {env.dt_s:g} s; r = r_pos exp(r_neg / {cfg.rewards.negative_sigma:g})):"]
-    lines += [f"  {name:<32} {scale:>+9g}" for name, scale in cfg.rewards.scales.items()]
-    lines += [f"shaping: {cfg.shaping.mode}; guidance: {cfg.guidance.mode}"]
+    lines = [f"task {task}: observation group 'policy': {hist} steps x {env.step_obs_dim} (oldest first); one step:"]
+    lines.append(f"  {'name':<28} {'slice':>9} {'scale':>6} {'noise':>6}  unit")
+    for name, sl, term in layout(env.policy_terms):
+        lines.append(f"  {name:<28} {f'{sl.start}:{sl.stop}':>9} {term.scale:>6g} {term.noise:>6g}  {term.unit}")
+    for group in ("critic", "estimator"):
+        blocks = env.observation_layout()[group]
+        lines += ["", f"observation group {group!r} ({blocks[-1][1].stop} values):"]
+        lines += [f"  {name:<28} {f'{sl.start}:{sl.stop}':>9}" for name, sl in blocks]
+    if task == "locomotion":
+        rc = cfg.locomotion_rewards
+        lines += ["", f"reward terms (x dt = {env.dt_s:g} s; additive, total clipped at 0: {rc.only_positive}):"]
+        lines += [f"  {name:<32} {scale:>+9g}" for name, scale in rc.scales.items()]
+    else:
+        lines += ["", f"reward terms (x dt = {env.dt_s:g} s; r = r_pos exp(r_neg / {cfg.rewards.negative_sigma:g})):"]
+        lines += [f"  {name:<32} {scale:>+9g}" for name, scale in cfg.rewards.scales.items()]
+        lines += [f"shaping: {cfg.shaping.mode}; guidance: {cfg.guidance.mode}"]
     env.close()
     return "\n".join(lines)
 
@@ -75,7 +87,7 @@ def describe_text(cfg: DescribeCfg) -> str:
     lines += ["", "domain randomisation (uniform ranges; see docs/simulation.md):"]
     dr = DomainRandCfg()
     lines += [f"  {f.name:<32} {getattr(dr, f.name)}" for f in fields(dr)]
-    return "\n".join(lines) + "\n\n" + describe_task()
+    return "\n".join(lines) + "\n\n" + describe_task(cfg.task)
 
 
 def main(cfg: DescribeCfg) -> None:
