@@ -222,3 +222,35 @@ def test_unphysical_dr_ranges_are_rejected_with_the_value() -> None:
             DomainRandCfg(**{name: value})
     with pytest.raises(ValueError, match="payload_kg"):
         World(WorldCfg(randomization=DomainRandCfg(payload_kg=(-50.0, 2.0))), 1, threads=1)
+
+
+@pytest.mark.parametrize("backend", ["cpu", "warp"])
+def test_every_sampled_value_reaches_each_envs_model(backend: str) -> None:
+    if backend == "warp":
+        pytest.importorskip("mujoco_warp", reason="the warp extra is not installed")
+    cfg = DomainRandCfg(drag_resample_interval_s=0.04, **NO_EVENTS)  # the drag resampled every 2 steps
+    world = World(WorldCfg(randomization=cfg), 3, seed=4, threads=1, backend=backend,
+                  backend_device="cpu" if backend == "warp" else None)  # fmt: skip
+    before = world.randomizer.params.ball_drag[:, 0].copy()
+    for _ in range(3):  # the events of a step run before it: the third step resamples
+        world.step(stand(world))
+    p, idx, base = world.randomizer.params, world.index, world.model
+    assert not np.allclose(p.ball_drag[:, 0], before)  # resampled
+    v = idx.ball_qvel.start
+    for env in range(3):
+        get = lambda name, env=env: world.backend.get_model_field(name, env)  # noqa: E731
+        tol = {"rtol": 1e-5, "atol": 1e-6}
+        np.testing.assert_allclose(get("body_mass")[idx.base_body_id], base.body_mass[idx.base_body_id]
+                                   + p.payload_kg[env, 0], **tol)  # fmt: skip
+        np.testing.assert_allclose(get("body_ipos")[idx.base_body_id],
+                                   base.body_ipos[idx.base_body_id] + p.com_displacement_m[env], **tol)  # fmt: skip
+        mass = p.ball_mass_kg[env, 0]
+        np.testing.assert_allclose(get("body_mass")[idx.ball_body_id], mass, **tol)
+        np.testing.assert_allclose(get("body_inertia")[idx.ball_body_id], [2 / 3 * mass * 0.09**2] * 3, **tol)
+        np.testing.assert_allclose(get("dof_damping")[v : v + 2], [p.ball_drag[env, 0] * mass * 5 / 3] * 2, **tol)
+        np.testing.assert_allclose(get("geom_friction")[idx.foot_geom_ids, 0], p.foot_friction[env], **tol)
+        np.testing.assert_allclose(get("actuator_gainprm")[:, 0], 20.0 * p.motor_stiffness_scale[env], **tol)
+        np.testing.assert_allclose(get("actuator_biasprm")[:, 2], -0.5 * p.motor_damping_scale[env], **tol)
+        # at rest every contact critically damped (restitution acts only on fast landings)
+        np.testing.assert_allclose(get("geom_solref")[np.append(idx.foot_geom_ids, idx.ball_geom_id), 1], -100.0, **tol)
+    world.close()
