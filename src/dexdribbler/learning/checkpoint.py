@@ -63,7 +63,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         with torch.serialization.safe_globals(SAFE_GLOBALS):
             state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        if "Weights only load failed" in str(err) or "Unsupported" in str(err):
+        if zipfile.is_zipfile(path) and ("Weights only load failed" in str(err) or "Unsupported" in str(err)):
             found = str(err).split("GLOBAL ", 1)[-1].split(" ", 1)[0] if "GLOBAL " in str(err) else "pickle opcodes"
             raise CheckpointError(
                 f"checkpoint {str(path)!r} refused: it holds {found} outside the allow-list of tensors, numpy "
