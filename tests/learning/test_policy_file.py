@@ -41,7 +41,8 @@ def test_a_policy_file_acts_like_its_checkpoint(tmp_path: Path) -> None:
     assert "optimizer" not in state and "critic" not in state
     from_checkpoint, from_file = load_policy(checkpoint, trainer.env), load_policy(tmp_path / "policy.pt", trainer.env)
     obs = trainer.env.get_observations().clone()  # a view of the history otherwise
-    torch.testing.assert_close(from_file(obs), from_checkpoint(obs), atol=0, rtol=0)
+    # float16 weight matrices
+    torch.testing.assert_close(from_file(obs), from_checkpoint(obs), atol=2e-3, rtol=0)
     trainer.close()
 
 
