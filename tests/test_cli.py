@@ -28,11 +28,18 @@ def test_bench_sim_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert 0.1 < result["ratio"] < 10
 
 
-def test_bench_sim_rejects_bad_input() -> None:
-    with pytest.raises(ValueError, match="--num-envs must be >= 1, got 0"):
-        main(["bench", "sim", "--num-envs", "0"])
-    with pytest.raises(ValueError, match="--env-threads must be >= 1, got 0"):
-        main(["bench", "sim", "--env-threads", "0"])
+def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str], text: str) -> None:
+    """The command exits 2 with one line on stderr that names the value, no traceback."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0] and "Traceback" not in err[0], err
+
+
+def test_bench_sim_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
+    _one_line_error(capsys, ["bench", "sim", "--num-envs", "0"], "--num-envs must be >= 1, got 0")
+    _one_line_error(capsys, ["bench", "sim", "--env-threads", "0"], "--env-threads must be >= 1, got 0")
+    with pytest.raises(ValueError, match="--num-envs must be >= 1"):  # --debug: the exception itself
+        main(["bench", "sim", "--num-envs", "0", "--debug"])
     with pytest.raises(SystemExit):
         main(["bench", "sim", "--num-envs", "many"])
 

@@ -27,7 +27,7 @@ def test_headless_video_has_one_frame_per_control_step(tmp_path: Path) -> None:
 def test_play_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="--seconds must be > 0"):
         run_play(PlayCfg(seconds=0, video=str(tmp_path / "x.mp4")))
-    with pytest.raises(ValueError, match="--command takes two values"):
+    with pytest.raises(ValueError, match="--command takes vx vy"):
         run_play(PlayCfg(command=(1.0,), video=str(tmp_path / "x.mp4")))
 
 

@@ -56,16 +56,18 @@ def test_zero_policy_circle_drifts_by_the_whole_path() -> None:
     assert result["mean_drift_m"] == pytest.approx(quarter_chord, rel=0.1)
 
 
-def test_bad_input_is_rejected_before_any_work(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"unknown terrain\(s\) \['moon'\]"):
-        cli(["eval", "ate", "--terrains", "moon", "--out", str(tmp_path)])
-    with pytest.raises(ValueError, match="--num-runs must be > 0, got 0"):
-        cli(["eval", "ate", "--num-runs", "0", "--out", str(tmp_path)])
-    with pytest.raises(ValueError, match="neither a scripted policy"):
-        cli(["eval", "stop", "--policy", str(tmp_path / "missing.pt"), "--out", str(tmp_path)])
+def test_bad_input_is_rejected_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cases = [
+        (["eval", "ate", "--terrains", "moon"], "unknown terrain(s) ['moon']"),
+        (["eval", "ate", "--num-runs", "0"], "--num-runs must be > 0, got 0"),
+        (["eval", "stop", "--policy", str(tmp_path / "missing.pt")], "neither a scripted policy"),
+    ]
     (tmp_path / "bad.pt").write_bytes(b"junk")
-    with pytest.raises(ValueError, match="corrupted"):
-        cli(["eval", "all", "--policies", f"zero,{tmp_path / 'bad.pt'}", "--out", str(tmp_path)])
+    cases.append((["eval", "all", "--policies", f"zero,{tmp_path / 'bad.pt'}"], "corrupted"))
+    for argv, text in cases:
+        assert cli([*argv, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and text in err[0], err
     assert not (tmp_path / "results.json").exists()
 
 

@@ -56,6 +56,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         raise CheckpointError(str(err)) from err
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save has written zip archives since torch 1.6
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupted or not a torch file (not a zip archive)")
     policy = read_policy_file(path)
     if policy is not None:
         return policy
