@@ -43,6 +43,7 @@ def test_without_the_estimator_loss_the_update_is_rsl_rls(rollout) -> None:
     trainer, storage, weights = rollout
     alg = trainer.alg
     alg.estimator_loss_coef = 0.0
+    alg.clip_param = 0.01  # surrogate and value clipping both active on this batch
     _restore(alg, storage, weights)
     torch.manual_seed(5)
     ours = alg.update()

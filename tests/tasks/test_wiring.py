@@ -16,6 +16,10 @@ from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.observations import POLICY_TERMS
 
 YAW = 0.7
+DOCUMENTED_NOISE = {  # the released code's uniform noise per term (docs/task.md), after scaling
+    "projected_gravity_b": 0.05, "joint_pos_rel": 0.01, "joint_vel": 0.1, "last_action": 0.0,
+    "gait_clock": 0.0, "body_yaw_w": 0.03, "ball_pos_b": 0.05, "command_w": 0.0,
+}  # fmt: skip
 BASE_VEL_W = np.array([0.5, -0.2, 0.05])
 BASE_ANG_VEL_B = np.array([0.1, -0.2, 0.3])
 BALL_OFFSET_W = np.array([0.6, 0.3])
@@ -161,8 +165,9 @@ def test_policy_noise_has_each_terms_amplitude_and_the_other_groups_none() -> No
     start = 0
     for term in POLICY_TERMS:
         half = spread[start : start + term.width]
+        noise = DOCUMENTED_NOISE[term.name]
         # uniform in [-n, n]: 300 draws reach within 2 % of the edges
-        torch.testing.assert_close(half, torch.full_like(half, term.noise), atol=0.02 * term.noise + 1e-7, rtol=0)
+        torch.testing.assert_close(half, torch.full_like(half, noise), atol=0.02 * noise + 1e-7, rtol=0)
         start += term.width
     assert (critic == critic[0]).all() and (estimator == estimator[0]).all()
     quiet = _env(num_envs=4, observations=ObservationCfg(noise_level=0.0))
