@@ -36,6 +36,13 @@ def test_task_bench_runs_with_either_raw_method(raw: str) -> None:
     assert result["settings"]["raw"] == raw
 
 
+def test_task_bench_measures_the_locomotion_task() -> None:
+    cfg = BenchSimCfg(num_envs=8, threads=1, seconds=0.6, blocks=2, task=True, task_name="locomotion", compile=False)
+    result = run_bench_sim(cfg)
+    assert result["env_steps_per_s"] > 0 and result["settings"]["task_name"] == "locomotion"
+    assert result["outside_world_step_ms"] > 0  # the task's own work was timed
+
+
 def test_bench_rejects_an_unknown_raw_method() -> None:
     with pytest.raises(ValueError, match="--raw must be 'replay' or 'held', got 'warm'"):
         run_bench_sim(BenchSimCfg(num_envs=8, raw="warm"))  # type: ignore[arg-type]

@@ -64,7 +64,8 @@ class BenchSimCfg:
         backend: physics backend (cpu: MuJoCo C on ``threads`` cores; warp: MuJoCo Warp on the GPU).
         seed: seed of the world and the targets.
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
-        task: measure the full dribbling-task step instead of the world step.
+        task: measure the full task step (``task_name``) instead of the world step.
+        task_name: ``dribble`` or ``locomotion``: which task ``--task`` measures.
         raw: what the raw loop simulates: ``replay`` the full loop's physics calls (same states
             and controls), or ``held`` (carry on with the last controls; the earlier method).
         env_threads: torch threads of the env-side tensor work (1, as in training's rollouts).
@@ -81,6 +82,7 @@ class BenchSimCfg:
     seed: int = 0
     blocks: int = 10
     task: bool = False
+    task_name: Literal["dribble", "locomotion"] = "dribble"
     raw: Literal["replay", "held"] = "replay"
     env_threads: int = 1
     compile: bool = COMPILE_DEFAULT
@@ -132,12 +134,15 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     if cfg.task:
         from dexdribbler.tasks.config import DribbleEnvCfg
         from dexdribbler.tasks.env import DribbleEnv
+        from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 
         device = "cuda" if cfg.backend == "warp" else "cpu"  # the task's tensors live beside the physics
-        env = DribbleEnv(
-            DribbleEnvCfg(world=world_cfg), cfg.num_envs, seed=cfg.seed, backend=cfg.backend, threads=threads,
-            device=device, compile_math=cfg.compile,
-        )  # fmt: skip
+        options = {"seed": cfg.seed, "backend": cfg.backend, "threads": threads, "device": device,
+                   "compile_math": cfg.compile}  # fmt: skip
+        if cfg.task_name == "locomotion":
+            env: DribbleEnv = LocomotionEnv(locomotion_cfg(cfg.terrain), cfg.num_envs, **options)
+        else:
+            env = DribbleEnv(DribbleEnvCfg(world=world_cfg), cfg.num_envs, **options)
         world = env.world
         actions = task_actions(cfg.num_envs, env.num_actions, gen, device)
     else:
