@@ -6,6 +6,8 @@ dataclass by tyro (``dexdribbler bench sim --help`` lists them with their docstr
 
 from __future__ import annotations
 
+import contextlib
+import io
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -89,6 +91,29 @@ def _usage(commands: dict[tuple[str, ...], Command]) -> str:
     return "\n".join(lines)
 
 
+def _parse(config: type, args: list[str], prog: str, debug: bool) -> Any:
+    """tyro's parse; its error boxes (a bad value, an unknown flag) become one line on stderr
+    (``prog: error: ...``) with exit 2, unless ``debug``."""
+    if debug:
+        return tyro.cli(config, args=args, prog=prog)
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            return tyro.cli(config, args=args, prog=prog)
+    except SystemExit as exit_:
+        text = captured.getvalue()
+        if exit_.code in (0, None):
+            sys.stderr.write(text)
+            raise
+        lines = [line.strip(" │╭╮╰╯─\t") for line in text.splitlines()]
+        lines = [line for line in lines if line and not line.startswith("For full helptext")]
+        title = lines[0] if lines else "invalid arguments"
+        message = " ".join(lines[1:]) if len(lines) > 1 else title
+        message = message.split("Error parsing ", 1)[-1]
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a command. Expected errors (a bad value, a missing or unusable file) print one line
     naming the value and what is allowed, and exit 2; ``--debug`` shows the traceback instead."""
@@ -102,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             command = commands[key]
             prog = f"dexdribbler {' '.join(key)}"
             try:
-                cfg = tyro.cli(command.config, args=argv[length:], prog=prog)
+                cfg = _parse(command.config, argv[length:], prog, debug)
                 command.run(cfg)
             except EXPECTED_ERRORS as err:
                 if debug:

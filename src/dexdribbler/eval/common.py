@@ -58,9 +58,7 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
     if not path.is_file():
         raise ValueError(f"policy {source!r} is neither a scripted policy {list(SCRIPTED)} nor an existing file")
     if path.suffix == ".onnx":
-        import onnx
-
-        meta = {p.key: json.loads(p.value) for p in onnx.load(str(path)).metadata_props}
+        meta = onnx_metadata(str(path))
         if meta.get("format") != "dexdribbler-policy-1":
             raise ValueError(f"{source!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
         return PolicySpec(name or path.stem, source, meta["method"], backend)
@@ -71,6 +69,17 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
     if method not in METHODS:
         raise ValueError(f"checkpoint {source!r} has an unknown method {method!r}")
     return PolicySpec(name or f"{method}:{path.parent.name}/{path.stem}", source, method, backend)
+
+
+def onnx_metadata(path: str) -> dict[str, object]:
+    """The metadata of an ONNX file; a file onnx cannot parse raises a ValueError naming it."""
+    import onnx
+
+    try:
+        model = onnx.load(path)
+        return {p.key: json.loads(p.value) for p in model.metadata_props}
+    except Exception as err:
+        raise ValueError(f"{path!r} is not a readable ONNX file ({type(err).__name__})") from err
 
 
 def check_terrains(terrains: list[str]) -> None:
@@ -102,10 +111,9 @@ def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
     if spec.source in SCRIPTED:
         return scripted_policy(spec.source, env, seed=seed)
     if spec.source.endswith(".onnx"):
-        import onnx
         import onnxruntime as ort
 
-        meta = {p.key: json.loads(p.value) for p in onnx.load(spec.source).metadata_props}
+        meta = onnx_metadata(spec.source)
         expected = [[n, sl.start, sl.stop] for n, sl in env.observation_layout()["policy_step"]]
         if meta["observation_step_layout"] != expected or meta["history_length"] != env.cfg.observations.history_length:
             raise ValueError(f"ONNX policy {spec.source!r} was exported for another observation layout than this env")

@@ -209,6 +209,11 @@ class TrainCfg:
             raise ValueError(f"--backend must be cpu or warp, got {self.backend!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ValueError(f"--device must be cpu, cuda or cuda:N, got {self.device!r}")
+        if self.device.startswith("cuda"):
+            import torch
+
+            if not torch.cuda.is_available():
+                raise ValueError(f"--device {self.device}: this machine has no CUDA device for torch; use --device cpu")
 
     @property
     def name(self) -> str:

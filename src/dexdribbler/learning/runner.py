@@ -128,7 +128,7 @@ class Trainer:
         self.run_dir = Path(cfg.log_dir) / cfg.name
         self.lock: RunLock | None = None
         self._stop_signal = 0
-        created = not self.run_dir.exists()
+        created = [p for p in (self.run_dir.parent, self.run_dir) if not p.exists()]  # what a failed start removes
         if self.rank == 0:  # checked before anything is built
             prepare_run_dir(self.run_dir, resume=cfg.resume is not None, overwrite=cfg.overwrite)
             self.lock = RunLock(self.run_dir)
@@ -138,12 +138,12 @@ class Trainer:
             self._abandon(created)  # a failing start leaves no half-made run folder
             raise
 
-    def _abandon(self, created: bool) -> None:
+    def _abandon(self, created: list[Path]) -> None:
         if self.lock is not None:
             self.lock.release()
             self.lock = None
-            if created:
-                shutil.rmtree(self.run_dir, ignore_errors=True)
+            for path in reversed(created):  # the run folder, then a log folder made for it
+                shutil.rmtree(path, ignore_errors=True)
 
     def _build(self, cfg: TrainCfg, seed: int) -> None:
         torch.manual_seed(seed)

@@ -209,8 +209,12 @@ def replay(cfg: PerceptionEvalCfg) -> dict[str, object]:
     from dexdribbler.sim.robots import get_robot
 
     path = Path(cfg.replay)  # type: ignore[arg-type]
-    recorded = json.loads(path.read_text())["recorded"]
-    if "inputs" not in recorded["series"]:
+    try:
+        recorded = json.loads(path.read_text())["recorded"]
+        series = recorded["series"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"--replay {str(path)!r} is not a perception_eval.json of an earlier run: {err}") from err
+    if "inputs" not in series:
         raise ValueError(f"{str(path)!r} holds no observer inputs (recorded before they were saved); record it again")
     robot = get_robot("go1")
     pair = (MountedCamera.from_robot(robot, CAMERAS[0], FisheyeCamera()),

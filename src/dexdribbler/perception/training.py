@@ -83,6 +83,16 @@ class DetectorTrainCfg:
             raise ValueError(f"--learning-rate must be > 0, got {self.learning_rate}")
 
 
+def read_image(path: str | Path) -> np.ndarray:
+    """An image as BGR uint8 (H, W, 3); a missing or unreadable file raises a ValueError naming it."""
+    import cv2
+
+    image = cv2.imread(str(path))
+    if image is None:
+        raise ValueError(f"image {str(path)!r} could not be read (missing, or not a PNG/JPEG image)")
+    return image
+
+
 def load_splits(folders: tuple[str, ...], split: str | None) -> tuple[np.ndarray, list[np.ndarray | None], list[str]]:
     """:func:`load_split` of several dataset folders, concatenated (one image size)."""
     parts = [load_split(Path(folder), split) for folder in folders]
@@ -95,15 +105,19 @@ def load_splits(folders: tuple[str, ...], split: str | None) -> tuple[np.ndarray
 
 def load_split(data: Path, split: str | None) -> tuple[np.ndarray, list[np.ndarray | None], list[str]]:
     """Images (N, H, W, 3) uint8 RGB, boxes (or None) and cameras of one split (None: all)."""
-    import cv2
 
     index = data / "boxes.json"
     if not index.is_file():
         raise ValueError(f"{str(data)!r} is not a perception dataset folder (no boxes.json)")
-    records = [r for r in json.loads(index.read_text())["records"] if split is None or r["split"] == split]
+    try:
+        records = [r for r in json.loads(index.read_text())["records"] if split is None or r["split"] == split]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(
+            f"{str(index)!r} is not a dataset index (records with image, box_px, camera, split): {err}"
+        ) from err
     if not records:
         raise ValueError(f"dataset {str(data)!r} has no {split!r} images")
-    images = np.stack([cv2.imread(str(data / r["image"]))[..., ::-1] for r in records])
+    images = np.stack([read_image(data / r["image"])[..., ::-1] for r in records])
     boxes = [None if r["box_px"] is None else np.asarray(r["box_px"], dtype=float) for r in records]
     return images, boxes, [r["camera"] for r in records]
 
@@ -326,7 +340,7 @@ def main_detect(cfg: DetectCfg) -> dict[str, object]:
     detector = BallDetector.load(cfg.model, cfg.min_score, cfg.flip_test)
     out, results = Path(cfg.out), {}
     for count, path in enumerate(cfg.images, 1):
-        image = cv2.imread(path)
+        image = read_image(path)
         found = detector.detect(image[None, ..., ::-1])[0]
         if found is not None:
             x0, y0, x1, y1 = (round(float(v)) for v in found[0])
