@@ -58,7 +58,7 @@ class DribbleEnv(VecEnv):
     A task that shares the world, actions, gait clock and observation machinery (e.g.
     ``tasks/locomotion.py``) subclasses it and overrides the hooks: :attr:`policy_terms`,
     :meth:`_reward_scales`, :meth:`_reward`, :meth:`_causes`, :meth:`_metrics`,
-    :meth:`_resample_commands`, :meth:`_step_observation`, :meth:`_critic`,
+    :meth:`_resample_commands`, :meth:`_task_observation`, :meth:`_critic`,
     :meth:`_estimator_targets` and :meth:`observation_layout`.
     """
 
@@ -395,20 +395,13 @@ class DribbleEnv(VecEnv):
         """The 49-value step observation (unscaled order of POLICY_TERMS), scaled; ``feet_idx``:
         the feet's gait indices of this step when the caller has them."""
         clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
-        raw = torch.cat(
-            [
-                s.projected_gravity_b,
-                s.joint_pos - self.default_joint_pos,
-                s.joint_vel,
-                self.last_action,
-                clock,
-                s.yaw[:, None],
-                self.ball_observed_b,
-                self.command_w,
-            ],
-            dim=-1,
-        )
-        return raw * self.obs_scale
+        proprioceptive = [s.projected_gravity_b, s.joint_pos - self.default_joint_pos, s.joint_vel, self.last_action,
+                          clock, s.yaw[:, None]]  # fmt: skip
+        return torch.cat([*proprioceptive, *self._task_observation()], dim=-1) * self.obs_scale
+
+    def _task_observation(self) -> list[torch.Tensor]:
+        """The step observation's blocks after the shared proprioceptive ones (slots 44 on)."""
+        return [self.ball_observed_b, self.command_w]
 
     def _dr_params(self) -> torch.Tensor:
         """(N, 51) DR parameters, normalised (the drag, last, physical): the randomiser's float32

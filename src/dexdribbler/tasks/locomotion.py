@@ -248,23 +248,8 @@ class LocomotionEnv(DribbleEnv):
     def _step_log(self, s: Snapshot) -> Tensors:
         return {}
 
-    def _step_observation(self, s: Kinematics, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
-        from dexdribbler.tasks.gait import clock_inputs, foot_indices
-
-        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
-        raw = torch.cat(
-            [
-                s.projected_gravity_b,
-                s.joint_pos - self.default_joint_pos,
-                s.joint_vel,
-                self.last_action,
-                clock,
-                s.yaw[:, None],
-                self.velocity_command,
-            ],
-            dim=-1,
-        )
-        return raw * self.obs_scale
+    def _task_observation(self) -> list[torch.Tensor]:
+        return [self.velocity_command]
 
     def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
         return torch.cat([clean, s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], params], dim=-1)
