@@ -4,8 +4,8 @@ A policy file holds the actor (networks, the estimator and every normaliser), th
 and env configs and the observation layout: tensors and plain data only, so ``torch.load``
 reads it with ``weights_only=True`` (no pickle code runs). No critic, no optimiser state.
 Weight matrices are stored in float16 and read back as float32 (3 MB instead of 6 MB for the
-paper's actor and estimator); normalisers, biases and the action std stay float32. The shipped
-locomotion policy's actions differ from its checkpoint's by at most 6e-4 (64 envs x 100 steps).
+paper's actor and estimator); normalisers, biases and the action std stay float32; actions agree
+with the checkpoint's within 2e-3 (``tests/learning/test_policy_file.py``).
 Shipped files live in ``dexdribbler/pretrained/`` beside ``manifest.json``, which gives each
 file's SHA-256 (checked on every load), the command that trained it and its evaluation
 figures; ``pretrained:NAME`` names them wherever a policy or a checkpoint is accepted.

@@ -8,8 +8,8 @@ walk-these-ways: 0.5 m/s): a resting or walking foot does not bounce.
 
 A MuJoCo contact is a spring-damper whose damping sets the restitution at every speed
 (``sim/randomization.py``: e -> damping ratio zeta). An under-damped foot contact held by
-the PD joints chatters and skates: at e = 0.1 and friction 0.1 a standing Go1 slides 27 cm
-in 8 s, at e >= 0.95 every env slides over a metre. So this module switches each foot's and
+the PD joints chatters and skates, the more the lower its friction
+(docs/experiments/2026-12-15-physics.md). So this module switches each foot's and
 the ball's contact damping per control step, as PhysX's threshold does:
 
     bouncy <- (v_z < -v_threshold) or (bouncy and in contact)

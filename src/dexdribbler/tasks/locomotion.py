@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, fields
 
 import torch
 
-from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.config import DribbleEnvCfg
@@ -273,4 +272,4 @@ def locomotion_cfg(terrain: str = "flat", base: LocomotionEnvCfg | None = None) 
     from dexdribbler.sim.terrains import TerrainCfg
 
     base = base or LocomotionEnvCfg()
-    return replace(base, world=replace(base.world if base.world else WorldCfg(), terrain=TerrainCfg(name=terrain)))
+    return replace(base, world=replace(base.world, terrain=TerrainCfg(name=terrain)))
