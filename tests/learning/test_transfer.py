@@ -23,6 +23,12 @@ def locomotion_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return trainer.run_dir / "last.pt"
 
 
+def test_the_ball_command_takes_the_columns_of_the_body_velocity_command() -> None:
+    new = [("gait", slice(0, 4)), ("ball_pos_b", slice(4, 7)), ("command_yaw", slice(7, 9))]
+    old = [("gait", slice(0, 4)), ("velocity_command_yaw", slice(4, 7))]
+    assert column_map(new, old) == [(0, 0), (1, 1), (2, 2), (3, 3), (7, 4), (8, 5)]
+
+
 def test_the_column_map_pairs_named_blocks_at_every_history_step() -> None:
     new = [("a", slice(0, 2)), ("ball", slice(2, 5)), ("c", slice(5, 6))]
     old = [("a", slice(0, 2)), ("c", slice(2, 3))]
@@ -51,12 +57,13 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
     new_actor, old_actor = new.alg.actor.eval(), old.alg.actor.eval()
     steps = 25
     old_hist = torch.randn(5, steps, old.env.step_obs_dim)
-    # P's own further inputs (the velocity command) at their running mean: normalised to 0, they
-    # add nothing, as the dribbler's missing command adds nothing
+    # P's yaw-rate command at its running mean (normalised to 0 it adds nothing); its (vx, vy)
+    # command is the dribbler's ball command in the yaw frame (the last two slots)
     mean = old_actor.obs_normalizer._mean.reshape(steps, -1)
-    old_hist[..., 44:] = mean[:, 44:]
-    new_hist = torch.randn(5, steps, new.env.step_obs_dim) * 3  # the new inputs hold anything
+    old_hist[..., 46] = mean[:, 46]
+    new_hist = torch.randn(5, steps, new.env.step_obs_dim) * 3  # the ball terms hold anything
     new_hist[..., :44] = old_hist[..., :44]  # the proprioceptive slots both tasks share
+    new_hist[..., 47:49] = old_hist[..., 44:46]  # ball command (yaw frame) = body command
     old_obs = TensorDict({"policy": old_hist.reshape(5, -1), "estimator": torch.zeros(5, 7)}, batch_size=[5])
     new_obs = TensorDict({"policy": new_hist.reshape(5, -1)}, batch_size=[5])
     with torch.inference_mode():
@@ -67,6 +74,12 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
         names = [n for n, _ in new.env.observation_layout()["estimator"]]
         body = new.env.observation_layout()["estimator"][names.index("base_lin_vel_b")][1]
         torch.testing.assert_close(z_new[:, body.start : body.start + 7], z_old, atol=1e-4, rtol=1e-4)
+    # the command matters: P commanded otherwise acts otherwise (so the pairing is not vacuous)
+    other = new_hist.clone()
+    other[..., 47:49] += 1.0
+    with torch.inference_mode():
+        moved = (new_actor(TensorDict({"policy": other.reshape(5, -1)}, batch_size=[5])) - new_actor(new_obs)).abs()
+    assert moved.max() > 1e-3
     assert state["iteration"] == 2
     new.close()
     old.close()

@@ -18,7 +18,7 @@ from dexdribbler.tasks.observations import POLICY_TERMS
 YAW = 0.7
 DOCUMENTED_NOISE = {  # the released code's uniform noise per term (docs/task.md), after scaling
     "projected_gravity_b": 0.05, "joint_pos_rel": 0.01, "joint_vel": 0.1, "last_action": 0.0,
-    "gait_clock": 0.0, "body_yaw_w": 0.03, "ball_pos_b": 0.05, "command_w": 0.0,
+    "gait_clock": 0.0, "body_yaw_w": 0.03, "ball_pos_b": 0.05, "command_yaw": 0.0,
 }  # fmt: skip
 BASE_VEL_W = np.array([0.5, -0.2, 0.05])
 BASE_ANG_VEL_B = np.array([0.1, -0.2, 0.3])
@@ -85,6 +85,13 @@ def test_critic_and_estimator_blocks_are_in_the_body_frame() -> None:
     np.testing.assert_allclose(_block(env, "policy_step", "ball_pos_b", step), [*ball_b[:2], 0.0], atol=1e-5)
     np.testing.assert_allclose(_block(env, "policy_step", "body_yaw_w", step), [YAW], atol=1e-5)
     np.testing.assert_allclose(_block(env, "critic", "dr/ball_drag", critic), [drag], atol=1e-6)
+    # the ball command in the yaw frame, also when an experiment sets it between steps
+    command_w = env.command_w[0].double().numpy()
+    np.testing.assert_allclose(_block(env, "policy_step", "command_yaw", step), (r @ [*command_w, 0])[:2], atol=1e-5)
+    env.command_w[0] = torch.tensor([0.7, -0.4])
+    env.observe_command()
+    step = env.history[:, -1]
+    np.testing.assert_allclose(_block(env, "policy_step", "command_yaw", step), (r @ [0.7, -0.4, 0])[:2], atol=1e-5)
     env.close()
 
 

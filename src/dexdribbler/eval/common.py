@@ -34,6 +34,9 @@ from dexdribbler.utils.threads import torch_threads
 
 Policy = Callable[[TensorDict], torch.Tensor]
 PAPER_TERRAINS = ("low", "mid", "high", "ramp", "gravel")
+GUIDED = "guided:"
+"""Prefix of the hierarchical baseline: a locomotion policy commanded by the guidance
+(``guidance/planner.py``)."""
 
 
 @dataclass
@@ -49,26 +52,48 @@ class PolicySpec:
 
 
 def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cpu") -> PolicySpec:
-    """Check a policy argument before any work: scripted name, checkpoint or ONNX file."""
+    """Check a policy argument before any work: scripted name, ``guided:<locomotion policy>``,
+    ``pretrained:NAME``, checkpoint, policy file or ONNX file."""
     if backend not in BACKENDS:
         raise ValueError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
     if source in SCRIPTED:
         return PolicySpec(name or source, source, "dexdribbler", backend)
-    path = Path(source)
+    if source.startswith(GUIDED):
+        walker = source[len(GUIDED) :]
+        state = _load_state(walker)
+        if state["train_cfg"].get("task") != "locomotion":
+            raise ValueError(f"{source!r}: the guided baseline commands a locomotion policy; {walker!r} is not one")
+        label = f"guided:{Path(walker).stem.removeprefix('pretrained:')}"
+        return PolicySpec(name or label, source, "dexdribbler", backend)
+    from dexdribbler.learning.policy_file import resolve
+
+    path = Path(resolve(source))
     if not path.is_file():
-        raise ValueError(f"policy {source!r} is neither a scripted policy {list(SCRIPTED)} nor an existing file")
+        raise ValueError(
+            f"policy {source!r} is neither a scripted policy {list(SCRIPTED)}, guided:<locomotion policy>, "
+            "pretrained:NAME nor an existing file"
+        )
     if path.suffix == ".onnx":
         meta = onnx_metadata(str(path))
         if meta.get("format") != "dexdribbler-policy-1":
             raise ValueError(f"{source!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
         return PolicySpec(name or path.stem, source, meta["method"], backend)
-    from dexdribbler.learning.checkpoint import load_checkpoint
-
-    state = load_checkpoint(path)
+    state = _load_state(source)
     method = state["train_cfg"]["method"]
     if method not in METHODS:
         raise ValueError(f"checkpoint {source!r} has an unknown method {method!r}")
-    return PolicySpec(name or f"{method}:{path.parent.name}/{path.stem}", source, method, backend)
+    if state["train_cfg"].get("task") == "locomotion":
+        raise ValueError(f"{source!r} is a locomotion policy: evaluate it with `eval track`, or as guided:{source}")
+    shipped = source.startswith("pretrained:")
+    label = source.removeprefix("pretrained:") if shipped else f"{path.parent.name}/{path.stem}"
+    return PolicySpec(name or f"{method}:{label}", source, method, backend)
+
+
+def _load_state(source: str) -> dict:
+    """The checkpoint or policy file's state (a ``CheckpointError``, a ValueError, names why not)."""
+    from dexdribbler.learning.checkpoint import load_checkpoint
+
+    return load_checkpoint(source)
 
 
 def onnx_metadata(path: str) -> dict[str, object]:
@@ -110,6 +135,10 @@ def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, dura
 def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
     if spec.source in SCRIPTED:
         return scripted_policy(spec.source, env, seed=seed)
+    if spec.source.startswith(GUIDED):
+        from dexdribbler.guidance.planner import guided_policy
+
+        return guided_policy(spec.source, env)
     if spec.source.endswith(".onnx"):
         import onnxruntime as ort
 
@@ -190,8 +219,7 @@ def rollout(
 def _observe_command(env: DribbleEnv, obs: TensorDict) -> TensorDict:
     """Put the current command into the newest step of the policy history (the env wrote
     the previous one when it produced ``obs``)."""
-    step = env.step_obs_dim
-    env.observation_history.set_latest(slice(step - 2, step), env.command_w)
+    env.observe_command()
     obs["policy"] = env.history.reshape(env.num_envs, -1)
     return obs
 

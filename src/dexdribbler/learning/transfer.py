@@ -6,8 +6,9 @@ input and output is matched by *name* through the two observation layouts:
 
 - each linear layer that reads an observation group (the actor's and the estimator's first
   layers over the history, the critic's first layer) takes P's weight columns for the
-  blocks both layouts name with the same width, at every history step; columns P did not
-  have (the ball terms, the ball command) start at **zero weight**, so the new inputs do not
+  blocks both layouts name with the same width, at every history step, and the ball-velocity
+  command (yaw frame) takes those of P's body-velocity command (vx, vy) (:data:`ALIASES`);
+  columns P did not have (the ball terms) start at **zero weight**, so the new inputs do not
   change the behaviour until training gives them weight;
 - the actor's inputs from the estimate z_t likewise: the body-state targets carry over,
   the new targets (DR parameters, ball state, prediction) enter at zero weight;
@@ -16,10 +17,11 @@ input and output is matched by *name* through the two observation layouts:
 - the running normalisers carry their mean and variance for the shared columns (new columns
   start at mean 0, variance 1).
 
-So at step 0 the new actor outputs what P outputs for the same proprioceptive history when
-P's own further inputs (the locomotion command) sit at their running mean, whatever the new
-inputs hold: a dribbler warm-started from the locomotion policy starts as that policy
-commanded with its mean command, a trot in place (``tests/learning/test_transfer.py``).
+So at step 0 the new actor outputs what P outputs for the same proprioceptive history and
+the body-velocity command (c_x, c_y, yaw rate at its running mean), c the ball's commanded
+velocity in the yaw frame, whatever the ball terms hold: a dribbler warm-started from the
+locomotion policy starts by walking at the ball's commanded velocity
+(``tests/learning/test_transfer.py``).
 """
 
 from __future__ import annotations
@@ -32,15 +34,27 @@ from torch import nn
 Layout = list[tuple[str, slice]]
 
 
+ALIASES = {"command_yaw": ("velocity_command_yaw", 0)}
+"""Blocks that carry over under another name: new block -> (old block, first old column). The
+dribbling task's ball-velocity command (yaw frame) takes the columns of the locomotion
+command's (vx, vy), so a warm-started dribbler first walks at the velocity the ball is
+commanded to have; the locomotion yaw-rate column has no counterpart and is dropped."""
+
+
 def column_map(
     new: Layout, old: Layout, repeats: int = 1, new_width: int = 0, old_width: int = 0
 ) -> list[tuple[int, int]]:
-    """(new column, old column) pairs of the blocks both layouts name with the same width,
-    repeated ``repeats`` times with strides ``new_width`` / ``old_width`` (history steps)."""
+    """(new column, old column) pairs of the blocks both layouts name with the same width (or
+    that :data:`ALIASES` pairs), repeated ``repeats`` times with strides ``new_width`` /
+    ``old_width`` (history steps)."""
     old_by_name = {name: sl for name, sl in old}
     pairs = []
     for name, sl in new:
         match = old_by_name.get(name)
+        if match is None and name in ALIASES and ALIASES[name][0] in old_by_name:
+            alias, offset = ALIASES[name]
+            start = old_by_name[alias].start + offset
+            match = slice(start, min(start + sl.stop - sl.start, old_by_name[alias].stop))
         if match is None or match.stop - match.start != sl.stop - sl.start:
             continue
         for step in range(repeats):

@@ -397,11 +397,19 @@ class DribbleEnv(VecEnv):
         clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
         proprioceptive = [s.projected_gravity_b, s.joint_pos - self.default_joint_pos, s.joint_vel, self.last_action,
                           clock, s.yaw[:, None]]  # fmt: skip
-        return torch.cat([*proprioceptive, *self._task_observation()], dim=-1) * self.obs_scale
+        return torch.cat([*proprioceptive, *self._task_observation(s)], dim=-1) * self.obs_scale
 
-    def _task_observation(self) -> list[torch.Tensor]:
+    def _task_observation(self, s: Kinematics) -> list[torch.Tensor]:
         """The step observation's blocks after the shared proprioceptive ones (slots 44 on)."""
-        return [self.ball_observed_b, self.command_w]
+        return [self.ball_observed_b, rotate_yaw_inverse(s.yaw, self.command_w)]
+
+    def observe_command(self) -> None:
+        """Write the current command into the newest step of the policy history (an experiment
+        or a viewer that sets ``command_w`` between steps: the env wrote the previous one)."""
+        yaw = read_kinematics(self.world, self.device).yaw
+        columns = slice(self.step_obs_dim - 2, self.step_obs_dim)
+        command_yaw = rotate_yaw_inverse(yaw, self.command_w) * self.obs_scale[columns]
+        self.observation_history.set_latest(columns, command_yaw)
 
     def _dr_params(self) -> torch.Tensor:
         """(N, 51) DR parameters, normalised (the drag, last, physical): the randomiser's float32

@@ -247,7 +247,7 @@ class LocomotionEnv(DribbleEnv):
     def _step_log(self, s: Snapshot) -> Tensors:
         return {}
 
-    def _task_observation(self) -> list[torch.Tensor]:
+    def _task_observation(self, s: Kinematics) -> list[torch.Tensor]:
         return [self.velocity_command]
 
     def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:

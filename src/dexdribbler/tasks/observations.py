@@ -2,7 +2,10 @@
 
 Per-step policy observation (released code, 49 values, paper Sec. "State Definition"):
 projected gravity 3, joint position - default 12, joint velocity x 0.05 12, last action 12,
-gait clock 4, body yaw 1, ball position in the body frame 3 (z = 0), command 2. The policy
+gait clock 4, body yaw 1, ball position in the body frame 3 (z = 0), the ball-velocity
+command 2 in the yaw frame (the released code fed it in the world frame; with the yaw
+observed the two carry the same information, and in the yaw frame it takes the columns of
+the locomotion policy's body-velocity command, ``learning/transfer.py``). The policy
 sees the last 25 of them (1225 values). ``critic`` adds the privileged state; ``estimator``
 holds the estimator's regression targets. Every block is named, so that the layout can be
 printed (``dexdribbler describe``) and exported with a policy.
@@ -43,7 +46,7 @@ POLICY_TERMS = (
     ObsTerm("gait_clock", 4, 1.0, 0.0, "-"),
     ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad"),
     ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m"),
-    ObsTerm("command_w", 2, 1.0, 0.0, "m/s"),
+    ObsTerm("command_yaw", 2, 1.0, 0.0, "m/s"),
 )
 """The 49-value step observation, in order (released code, notes section 3)."""
 

@@ -1,0 +1,75 @@
+"""The guided baseline: a locomotion policy commanded by the feedback guidance at run time."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from dexdribbler.eval.common import load_eval_policy, make_eval_env, resolve_policy_spec
+from dexdribbler.guidance.planner import SHARED_SLOTS, GuidedPolicy, planner_command
+from dexdribbler.learning.runner import Trainer
+from tests.learning.helpers import tiny_cfg
+
+
+def test_the_command_is_v_ref_in_the_yaw_frame_and_a_turn_towards_the_ball() -> None:
+    yaw = torch.tensor([math.pi / 2, 0.0])
+    v_ref_w = torch.tensor([[0.0, 0.5], [3.0, -0.2]])
+    ball_b = torch.tensor([[1.0, 1.0, 0.0], [1.0, -0.05, 0.0]])
+    command = planner_command(v_ref_w, yaw, ball_b, yaw_gain=2.0)
+    # heading +y: a world +y velocity is forward; the ball 45 deg left: turn left 2 x pi/4 -> clipped 1
+    torch.testing.assert_close(command[0], torch.tensor([0.5, 0.0, 1.0]), atol=1e-6, rtol=0)
+    # clipped to the walker's trained range; a small right turn
+    torch.testing.assert_close(command[1], torch.tensor([1.0, -0.2, 2.0 * math.atan2(-0.05, 1.0)]), atol=1e-6, rtol=0)
+
+
+@pytest.fixture(scope="module")
+def walker(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("walker")
+    trainer = Trainer(tiny_cfg(tmp, task="locomotion", iterations=1), quiet=True)
+    trainer.learn()
+    trainer.close()
+    return trainer.run_dir / "last.pt"
+
+
+def test_the_walker_sees_the_shared_slots_and_the_planner_command(walker: Path) -> None:
+    spec = resolve_policy_spec(f"guided:{walker}")
+    assert spec.name == "guided:last" and spec.method == "dexdribbler"
+    env = make_eval_env(spec, "flat", 4, seed=0, duration_s=1.0)
+    policy = load_eval_policy(spec, env, seed=0)
+    assert isinstance(policy, GuidedPolicy)
+    obs = env.get_observations()
+    for _ in range(3):
+        actions = policy(obs)
+        obs, _, _, _ = env.step(actions)
+    # the same actions from the walker on an observation built here
+    actions = policy(obs)
+    v_ref_w = env.guidance_state["v_ref_w"]
+    yaw = env.history[:, -1, 43]
+    command = planner_command(v_ref_w, yaw, env.ball_observed_b, policy.yaw_gain)
+    torch.testing.assert_close(policy.command, command)
+    newest = torch.cat([env.history[:, -1, :SHARED_SLOTS], command * policy.scale], dim=-1)
+    window = policy.command_history
+    rebuilt = torch.cat([env.history[..., :SHARED_SLOTS], window], dim=-1)
+    torch.testing.assert_close(rebuilt[:, -1], newest)
+    expected = policy.walker(TensorDict({"policy": rebuilt.reshape(4, -1)}, batch_size=[4]))
+    torch.testing.assert_close(actions, expected)
+    env.close()
+
+
+def test_a_dribbling_policy_or_a_missing_file_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="does not exist"):
+        resolve_policy_spec(f"guided:{tmp_path / 'none.pt'}")
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=1), quiet=True)
+    trainer.learn()
+    trainer.close()
+    with pytest.raises(ValueError, match="locomotion policy"):
+        resolve_policy_spec(f"guided:{trainer.run_dir / 'last.pt'}")
+
+
+def test_a_locomotion_policy_evaluated_as_a_dribbler_is_pointed_to_guided(walker: Path) -> None:
+    with pytest.raises(ValueError, match=f"is a locomotion policy.*guided:{walker}"):
+        resolve_policy_spec(str(walker))
