@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import imageio.v2 as imageio
+import numpy as np
 import pytest
 import torch
 
@@ -52,4 +53,10 @@ def test_play_a_checkpoint_of_any_preset(tmp_path: Path) -> None:
     trainer.learn()
     out = tmp_path / "dribblebot.mp4"
     cfg = PlayCfg(checkpoint=str(trainer.run_dir / "last.pt"), seconds=0.1, video=str(out), width=64, height=48)
-    assert run_play(cfg) == out and out.stat().st_size > 0
+    assert run_play(cfg) == out
+    import imageio.v2 as imageio
+
+    frames = [frame for frame in imageio.get_reader(out, format="FFMPEG")]
+    assert len(frames) == round(0.1 / trainer.env.dt_s) and frames[0].shape[:2] == (48, 64)
+    # a rendered scene (floor, robot, sky), not a blank frame
+    assert np.std(frames[-1]) > 5.0

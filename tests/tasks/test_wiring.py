@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
@@ -183,3 +184,62 @@ def test_policy_noise_has_each_terms_amplitude_and_the_other_groups_none() -> No
     torch.testing.assert_close(step, obs["critic"][:, : step.shape[1]], atol=0, rtol=0)
     env.close()
     quiet.close()
+
+
+@pytest.mark.parametrize("mode", ["paper", "released"])
+def test_the_env_shapes_with_each_modes_form_on_a_hand_set_state(mode: str) -> None:
+    """The reward the env returns, recomputed here from the state after the step (feet, ball,
+    body velocity) and the guidance targets, by the formula of ``mode`` written out again;
+    env 0 has its ball at a front foot (that foot's error does not count), env 1 a far ball."""
+    env = _env(shaping=ShapingCfg(mode=mode), observations=ObservationCfg(noise_level=0.0))
+    env.step(torch.zeros(2, 12))
+    w = env.world
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    c = w.index.ball_qpos.start
+    foot = w.foot_pos_w[0, 0].double()
+    radius = env.cfg.world.ball.radius_m
+    ball = foot + torch.tensor([0.12, 0.0, 0.0], dtype=foot.dtype)
+    ball[2] = radius  # on the ground, 0.12 m ahead of the foot: within 0.1 m of the surface
+    qpos[0, c : c + 3] = ball.to(qpos.dtype)
+    qpos[1, c : c + 2] = qpos[1, w.index.base_qpos.start : w.index.base_qpos.start + 2] + 1.5
+    w.backend.set_state(torch.arange(2), qpos, qvel, time=w.backend.sim_time.clone())
+    env.reset_history()
+    before = env.episode_sums.clone()
+    _, reward, dones, _ = env.step(torch.zeros(2, 12))
+    assert not dones.any()
+    unshaped = (env.episode_sums - before)[-2].double()
+    feet_xy = w.foot_pos_w[..., :2].double()
+    targets = env.guidance_state["foot_targets_w"].double()
+    distance = (feet_xy - targets).norm(dim=-1)
+    to_ball = (w.foot_pos_w.double() - w.ball_pos_w[:, None].double()).norm(dim=-1)
+    dv = (w.base_lin_vel_w[:, :2].double() - env.guidance_state["v_ref_w"].double()).norm(dim=-1)
+    dt = env.dt_s
+    if mode == "paper":
+        free = to_ball < radius + 0.10
+        dp = (distance * ~free).sum(dim=-1)
+        expected = torch.exp(-dp / 0.02) * (unshaped + torch.exp(-dv))
+    else:
+        free = to_ball < 0.20
+        err = (distance.square() * ~free).sum(dim=-1)
+        expected = torch.exp(-10.0 * dt * err / 0.02) * (unshaped + 2.0 * dt * torch.exp(-dv.square() / 0.25))
+    assert free[0, 0] and not free[1].any()
+    torch.testing.assert_close(reward.double(), expected, rtol=1e-4, atol=1e-6)
+    env.close()
+
+
+def test_v_ref_is_the_papers_feedback_law_on_the_world_state() -> None:
+    """v_ref = K_P (v_ball - v_robot) + K_I I + K_CMD (v_ball - c), world frame, with the integral
+    I = (v_ball - v_robot) dt after the first step, for a moving, turned robot and a rolling ball."""
+    env = _env()
+    _hand_set_state(env)
+    env.command_w[:] = torch.tensor([[0.8, -0.3], [0.0, 0.5]])
+    env.step(torch.zeros(2, 12))
+    w, g = env.world, env.cfg.guidance
+    assert g.mode == "paper"
+    v_ball, v_robot = w.ball_vel_w[:, :2].double(), w.base_lin_vel_w[:, :2].double()
+    command = env.command_w.double()
+    integral = (v_ball - v_robot) * env.dt_s
+    expected = g.kp * (v_ball - v_robot) + g.ki * integral + g.kcmd * (v_ball - command)
+    torch.testing.assert_close(env.guidance_state["v_ref_w"].double(), expected, rtol=1e-4, atol=1e-5)
+    assert expected[0].norm() > 0.3  # a state where the law is far from zero
+    env.close()
