@@ -42,3 +42,12 @@ def test_a_failed_report_write_keeps_the_previous_one(tmp_path: Path, monkeypatc
     monkeypatch.undo()
     assert '"mean_ate_mps": 0.5' in path.read_text()
     assert [p.name for p in tmp_path.iterdir()] == ["ate.json"]
+
+
+def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path: Path) -> None:
+    from dexdribbler.utils.atomic import writable_folder
+
+    assert writable_folder(tmp_path / "a" / "b").is_dir() and not list((tmp_path / "a" / "b").iterdir())
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match=r"--out '.*file/r': cannot write there \(Not a directory\)"):
+        writable_folder(tmp_path / "file" / "r")

@@ -26,6 +26,8 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
         (["eval", "ate", "--policy", str(tmp / "junk.onnx"), "--out", str(tmp / "r")], "not a readable ONNX file"),
         (["eval", "track", "--policy", "pretrained:nothing"], "unknown pretrained policy 'nothing'"),
         (["perception", "train", "--data", str(tmp / "data"), "--out", str(tmp / "det")], "is not a dataset index"),
+        (["train", "--log-dir", str(tmp / "junk.png")], "cannot write there (Not a directory)"),
+        (["eval", "stop", "--out", str(tmp / "junk.png" / "r")], "--out"),
     ]
 
 

@@ -53,6 +53,13 @@ def test_resume_restores_networks_optimiser_iteration_and_rng(tmp_path: Path) ->
     )
     rows = resumed.learn()
     assert [r["iteration"] for r in rows] == [1, 2, 3]
+    # the first resumed row is complete: every figure the run had before is there again
+    import math
+
+    before, after = rows[1], rows[2]
+    missing = [k for k, v in before.items() if math.isfinite(v) and not math.isfinite(after[k])]
+    assert not missing, missing
+    assert after["env_steps"] == 3 * 8 * 8 and after["wall_s"] > before["wall_s"]
 
 
 def test_bad_checkpoints_get_clear_errors(tmp_path: Path) -> None:

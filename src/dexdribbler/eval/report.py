@@ -15,7 +15,7 @@ import numpy as np
 from dexdribbler.eval.common import PAPER_TERRAINS, PolicySpec, check_terrains, resolve_policy_spec
 from dexdribbler.eval.experiments import run_ate, run_circle, run_stop
 from dexdribbler.sim.terrains import TerrainCfg, make_terrain
-from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
 
 
 def _positive(name: str, value: int) -> None:
@@ -259,7 +259,7 @@ def eval_ate(cfg: EvalAteCfg) -> dict:
     _positive("num-runs", cfg.num_runs)
     check_terrains(list(cfg.terrains))
     specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     ate = ate_report(specs, list(cfg.terrains), cfg.num_runs, cfg.seed, out)
     write_json_atomic(out / "ate.json", ate)
     write_text_atomic(out / "summary.md", summary_markdown(ate, None, None, list(cfg.terrains), _cmd(cfg)))
@@ -271,7 +271,7 @@ def eval_circle(cfg: EvalCircleCfg) -> dict:
     if cfg.laps <= 0:
         raise ValueError(f"--laps must be > 0, got {cfg.laps}")
     specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     circle = circle_report(specs, list(cfg.drags), cfg.num_runs, cfg.seed, cfg.laps, out)
     write_json_atomic(out / "circle.json", circle)
     return circle
@@ -281,7 +281,7 @@ def eval_stop(cfg: EvalStopCfg) -> dict:
     _positive("num-runs", cfg.num_runs)
     check_terrains(list(cfg.terrains))
     specs = [resolve_policy_spec(cfg.policy, cfg.name, cfg.backend)]
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     stop = stop_report(specs, list(cfg.terrains), cfg.num_runs, cfg.seed, out)
     write_json_atomic(out / "stop.json", stop)
     return stop
@@ -303,7 +303,7 @@ def eval_curves(cfg: EvalCurvesCfg) -> Path:
         with open(path) as f:
             curves[name] = [{k: float(v) if v not in ("", "nan") else float("nan") for k, v in row.items()}
                             for row in csv.DictReader(f)]  # fmt: skip
-    out = Path(cfg.out) / "curves.png"
+    out = writable_folder(cfg.out) / "curves.png"
     plot_curves(curves, out)
     return out
 
@@ -316,7 +316,7 @@ def eval_all(cfg: EvalAllCfg) -> dict:
     for run in cfg.runs:
         if not (Path(run) / "curves.csv").is_file():
             raise ValueError(f"run folder {run!r} has no curves.csv")
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     terrains = list(cfg.terrains)
     ate = ate_report(specs, terrains, cfg.ate_runs, cfg.seed, out)
     stop = stop_report(specs, terrains, cfg.stop_runs, cfg.seed, out)

@@ -142,10 +142,10 @@ def _heading(world) -> tuple[torch.Tensor, torch.Tensor]:
 
 def eval_track(cfg: EvalTrackCfg) -> dict:
     import json
-    from pathlib import Path
 
-    from dexdribbler.utils.atomic import write_json_atomic, write_text_atomic
+    from dexdribbler.utils.atomic import writable_folder, write_json_atomic, write_text_atomic
 
+    out = writable_folder(cfg.out)
     terrains = [cfg.terrain, *[t for t in cfg.terrains if t != cfg.terrain]]
     results = {}
     for terrain in terrains:
@@ -158,8 +158,6 @@ def eval_track(cfg: EvalTrackCfg) -> dict:
     settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("json", "out")}
     report = {**{k: head[k] for k in ("lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate")},
               "settings": settings, "terrains": results}  # fmt: skip
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "track.json", report)
     rows = ["| terrain | mean abs(v - c) (m/s) | mean abs(w - c) (rad/s) | falls |", "|---|---|---|---|"]
     rows += [f"| {t} | {r['lin_vel_error_mps']:.3f} | {r['yaw_rate_error_radps']:.3f} | {r['fall_rate']:.1%} |"

@@ -33,9 +33,15 @@ class IterationStats:
         self.lengths = torch.zeros(num_envs, device=device)
         self.finished_returns: collections.deque[float] = collections.deque(maxlen=500)
         self.finished_lengths: collections.deque[float] = collections.deque(maxlen=500)
+        self.carried: dict[str, float] = {}
+        """The last iteration's log means: figures logged only when an episode ends keep their
+        last value through an iteration in which none ended (and across a resume)."""
+        self.log_sums: dict[str, float] = {}
+        self.log_counts: dict[str, int] = {}
         self.begin()
 
     def begin(self) -> None:
+        self.carried = self.log_means()
         self.log_sums: dict[str, float] = collections.defaultdict(float)
         self.log_counts: dict[str, int] = collections.defaultdict(int)
         self.episodes = 0
@@ -63,7 +69,17 @@ class IterationStats:
         self.inference_s += inference_s
 
     def log_means(self) -> dict[str, float]:
-        return {k: self.log_sums[k] / self.log_counts[k] for k in self.log_sums}
+        return {**self.carried, **{k: self.log_sums[k] / self.log_counts[k] for k in self.log_sums}}
+
+    def state_dict(self) -> dict[str, object]:
+        """What a checkpoint keeps, so that the first row after a resume is complete."""
+        return {"returns": list(self.finished_returns), "lengths": list(self.finished_lengths),
+                "logs": self.log_means()}  # fmt: skip
+
+    def load_state_dict(self, state: dict) -> None:
+        self.finished_returns.extend(state["returns"])
+        self.finished_lengths.extend(state["lengths"])
+        self.carried = dict(state["logs"])
 
     def row(self, iteration: int, env_steps: int, losses: dict[str, float], collect_s: float, update_s: float) -> dict:
         logs = self.log_means()

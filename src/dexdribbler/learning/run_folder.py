@@ -16,6 +16,8 @@ import os
 import shutil
 from pathlib import Path
 
+from dexdribbler.utils.atomic import writable_folder
+
 LOCK_NAME = ".lock"
 
 
@@ -38,7 +40,7 @@ class RunLock:
     """An exclusive lock on a run folder (see module docstring)."""
 
     def __init__(self, run_dir: Path) -> None:
-        run_dir.mkdir(parents=True, exist_ok=True)
+        writable_folder(run_dir, "--log-dir/--run-name")
         self.path = run_dir / LOCK_NAME
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:

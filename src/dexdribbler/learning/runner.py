@@ -162,6 +162,8 @@ class Trainer:
         self.iteration = 0
         self.best_reward = -math.inf
         self.rows: list[dict[str, float]] = []
+        self.stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
+        """Finished episodes and the env's log of the current iteration (kept in checkpoints)."""
         if cfg.init and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init)
             if not self.quiet:
@@ -193,6 +195,7 @@ class Trainer:
             "iteration": self.iteration,
             "best_reward": self.best_reward,
             "rows": self.rows,
+            "episode_stats": self.stats.state_dict(),
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy_global": np.random.get_state(),
@@ -220,6 +223,8 @@ class Trainer:
         self.iteration = state["iteration"]
         self.best_reward = state["best_reward"]
         self.rows = list(state["rows"])
+        if "episode_stats" in state:  # checkpoints before it was kept start without them
+            self.stats.load_state_dict(state["episode_stats"])
         rng = state["rng"]
         torch.set_rng_state(rng["torch"])
         np.random.set_state(rng["numpy_global"])
@@ -262,7 +267,7 @@ class Trainer:
         cfg = self.cfg
         obs = self.env.get_observations().to(cfg.device)
         self.alg.train_mode()
-        stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
+        stats = self.stats
         start_it, start_time = self.iteration, time.time()
         if not self.quiet:
             print(f"task {cfg.task}, precision {self.precision}, {cfg.num_envs} envs", flush=True)

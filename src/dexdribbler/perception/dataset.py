@@ -24,11 +24,10 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
 
 CAMERAS: tuple[str, ...] = ("front_fisheye", "down_fisheye")
 
@@ -142,7 +141,7 @@ def generate(cfg: DatasetCfg, progress: bool = True) -> dict[str, object]:
     from dexdribbler.perception.observer import MountedCamera
     from dexdribbler.perception.render import FisheyeRenderer, mask_box
 
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     sampler = SceneSampler(cfg.seed)
     renderers = {
         name: FisheyeRenderer(

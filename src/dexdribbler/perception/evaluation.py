@@ -38,7 +38,7 @@ from dexdribbler.perception.observer import BallObserver, MountedCamera
 from dexdribbler.perception.pipeline import MEASUREMENTS, PerceptionPipeline, fuse
 from dexdribbler.sim.world import quat_rotate_inverse
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
 
 
 @dataclass
@@ -318,7 +318,7 @@ def _markdown(cfg: PerceptionEvalCfg, recorded: dict, loop: dict | None) -> str:
 
 
 def main(cfg: PerceptionEvalCfg) -> dict[str, object]:
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     recorded = replay(cfg) if cfg.replay else recorded_run(cfg)
     loop = in_the_loop(cfg) if cfg.loop_envs and not cfg.replay else None
     result = {"recorded": recorded, "in_the_loop": loop, "settings": asdict(cfg)}

@@ -35,7 +35,7 @@ from dexdribbler.perception.detector import (
     loss,
     to_input,
 )
-from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_atomic
+from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
 
 
 @dataclass
@@ -204,7 +204,7 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    out = Path(cfg.out)
+    out = writable_folder(cfg.out)
     train_images, train_boxes, _ = load_splits(cfg.data, "train")
     val_images, val_boxes, val_cameras = load_splits(cfg.data, "val")
     height, width = train_images.shape[1:3]
@@ -338,7 +338,7 @@ def main_detect(cfg: DetectCfg) -> dict[str, object]:
     if missing:
         raise ValueError(f"image files not found: {missing}")
     detector = BallDetector.load(cfg.model, cfg.min_score, cfg.flip_test)
-    out, results = Path(cfg.out), {}
+    out, results = writable_folder(cfg.out), {}
     for count, path in enumerate(cfg.images, 1):
         image = read_image(path)
         found = detector.detect(image[None, ..., ::-1])[0]

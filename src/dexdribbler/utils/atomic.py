@@ -41,3 +41,17 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 
 def write_json_atomic(path: str | Path, obj: Any) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def writable_folder(path: str | Path, option: str = "--out") -> Path:
+    """Create ``path`` if needed and check that files can be written there, before any work
+    (a result is not lost at the end of a long run); else a ValueError naming the option."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-check.")
+        os.close(fd)
+        os.remove(probe)
+    except OSError as err:
+        raise ValueError(f"{option} {str(path)!r}: cannot write there ({err.strerror or err})") from err
+    return path
