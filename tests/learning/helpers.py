@@ -18,6 +18,7 @@ def tiny_cfg(tmp_path: Path, **overrides: object) -> TrainCfg:
         "save_interval": 1,
         "keep_last": 2,
         "model": SMALL_MODEL,
+        "init": "none",  # the tiny networks cannot take the shipped policy's weights
         "precision": "fp32",  # exact comparisons; bf16 has its own tests
         "ppo": PPOCfg(num_steps_per_env=8, num_learning_epochs=2, num_mini_batches=2),
     }

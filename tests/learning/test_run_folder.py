@@ -48,7 +48,7 @@ def test_sigint_saves_last_and_the_run_resumes_from_it(tmp_path: Path) -> None:
     args = [sys.executable, "-m", "dexdribbler.cli", "train", "--num-envs", "8", "--iterations", "1000",
             "--threads", "1", "--log-dir", str(tmp_path), "--save-interval", "1000", "--no-compile",
             "--model.actor-hidden-dims", "32", "--model.critic-hidden-dims", "32",
-            "--model.estimator-hidden-dims", "32", "--ppo.num-steps-per-env", "4"]  # fmt: skip
+            "--model.estimator-hidden-dims", "32", "--ppo.num-steps-per-env", "4", "--init", "none"]  # fmt: skip
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     seen = []
     for line in proc.stdout:  # type: ignore[union-attr]

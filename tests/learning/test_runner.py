@@ -120,11 +120,11 @@ def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
 
     rewards = RewardCfg(scales=RewardScales(dribbling_robot_ball_vel=4.0))
     cfg = tiny_cfg(tmp_path, kickoff=KickoffCfg(fraction=0.5, ball_speed_fraction=1.0),
-                   guidance=GuidanceCfg(max_speed_mps=1.0), rewards=rewards, dr_curriculum_iterations=3)  # fmt: skip
+                   guidance=GuidanceCfg(max_speed_mps=2.0), rewards=rewards, dr_curriculum_iterations=3)  # fmt: skip
     rebuilt = train_cfg_from_state({"train_cfg": config_dict(cfg)}, num_envs=1)
     assert rebuilt == dataclasses.replace(cfg, num_envs=1)
     trainer = Trainer(cfg, quiet=True)  # the training options reach the env
     assert trainer.env.cfg.rewards.scales.dribbling_robot_ball_vel == 4.0
     assert trainer.env.cfg.kickoff.ball_speed_fraction == 1.0
     older = {k: v for k, v in config_dict(cfg).items() if k not in ("kickoff", "guidance")}  # an older checkpoint
-    assert train_cfg_from_state({"train_cfg": older}).guidance == GuidanceCfg()
+    assert train_cfg_from_state({"train_cfg": older}).guidance == TrainCfg().guidance != cfg.guidance

@@ -24,7 +24,7 @@ from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
-from dexdribbler.tasks.rewards import RewardCfg
+from dexdribbler.tasks.rewards import RewardCfg, RewardScales
 from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
@@ -108,14 +108,37 @@ class PPOCfg:
 
 
 def cpu_ppo() -> PPOCfg:
-    """The measured CPU default: one pass over each rollout in 4 mini-batches.
+    """The measured CPU default: two passes over each rollout in 4 mini-batches, lr 5e-4
+    adapted to a KL of 0.01.
 
-    On 2 cores the network update, not the physics, dominates an iteration; one epoch keeps
-    training above 5k env steps/s end to end (docs/learning.md has the measurements). The
-    released values stay the ``PPOCfg`` defaults (``--ppo.num-learning-epochs 5
-    --ppo.num-mini-batches 6``), and on a GPU they are what to use.
+    On 2 cores the network update, not the physics, dominates an iteration; with 2048 envs two
+    epochs keep training near 6k env steps/s end to end (bf16), and they are what the shipped
+    locomotion and dribbling policies were trained with (docs/learning.md). The released values
+    stay the ``PPOCfg`` defaults (``--ppo.num-learning-epochs 5 --ppo.num-mini-batches 6``), and
+    on a GPU they are what to use.
     """
-    return PPOCfg(num_learning_epochs=1, num_mini_batches=4)
+    return PPOCfg(num_learning_epochs=2, num_mini_batches=4, learning_rate=5e-4, desired_kl=0.01)
+
+
+def stage_kickoff() -> KickoffCfg:
+    """Half the training episodes start behind the ball, facing the command."""
+    return KickoffCfg(fraction=0.5)
+
+
+def stage_guidance() -> GuidanceCfg:
+    """The paper's feedback law with v_ref saturated at 1 m/s (unsaturated it asks for 4-6 m/s
+    once the ball has drifted from the robot: docs/experiments/2026-12-15-dribbling-stage.md)."""
+    return GuidanceCfg(max_speed_mps=1.0)
+
+
+def stage_rewards() -> RewardCfg:
+    """The DribbleBot set plus body-velocity tracking of the ball command at scale 1 (keeps the
+    warm-started walker walking while the ball terms take over; 0 in the released set)."""
+    return RewardCfg(scales=RewardScales(tracking_lin_vel=1.0))
+
+
+AUTO_INIT = {"dribble": "pretrained:go1_locomotion", "locomotion": None}
+"""What ``--init auto`` starts each task from (the staged recipe)."""
 
 
 @dataclass
@@ -144,6 +167,8 @@ class TrainCfg:
         init: start the networks from a trained policy of this or another task (a checkpoint,
             a policy file or ``pretrained:NAME``): matching inputs and outputs by name, new
             inputs at zero weight (``learning/transfer.py``); the optimiser starts fresh.
+            ``auto``: the dribbling task starts from ``pretrained:go1_locomotion`` (the staged
+            recipe), the locomotion task from scratch; ``none``: from scratch.
         overwrite: empty a run folder that already holds a run before training into it (without
             it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
@@ -151,11 +176,11 @@ class TrainCfg:
         save_interval: checkpoint every this many iterations.
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
         kickoff: share of training episodes that start behind the ball, facing the command
-            (``tasks/commands.py``; 0: every start random).
+            (``tasks/commands.py``; default 0.5; 0: every start random).
         guidance: the feedback controller of the dynamic supervision (used where the preset
-            shapes; logged for all).
+            shapes; logged for all; default: the paper's law saturated at 1 m/s).
         rewards: the reward terms' scales and kernels (default: the released DribbleBot values,
-            notes section 5; identical for the three presets unless changed here).
+            notes section 5, plus ``tracking_lin_vel`` 1; identical for the three presets).
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
@@ -167,8 +192,8 @@ class TrainCfg:
 
     task: Literal["dribble", "locomotion"] = "dribble"
     method: Method = "dexdribbler"
-    num_envs: int = 1024
-    iterations: int = 200
+    num_envs: int = 2048
+    iterations: int = 120
     seed: int = 0
     device: str = "cpu"
     backend: Literal["cpu", "warp"] = "cpu"
@@ -177,15 +202,15 @@ class TrainCfg:
     terrain: str = "flat"
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
-    init: str | None = None
+    init: str | None = "auto"
     overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None
     save_interval: int = 25
     keep_last: int = 3
-    kickoff: KickoffCfg = field(default_factory=KickoffCfg)
-    guidance: GuidanceCfg = field(default_factory=GuidanceCfg)
-    rewards: RewardCfg = field(default_factory=RewardCfg)
+    kickoff: KickoffCfg = field(default_factory=stage_kickoff)
+    guidance: GuidanceCfg = field(default_factory=stage_guidance)
+    rewards: RewardCfg = field(default_factory=stage_rewards)
     dr_curriculum_iterations: int = 0
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     model: ModelCfg = field(default_factory=ModelCfg)
@@ -214,6 +239,13 @@ class TrainCfg:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"--device {self.device}: this machine has no CUDA device for torch; use --device cpu")
+
+    @property
+    def init_source(self) -> str | None:
+        """The policy the networks start from (``init`` with ``auto`` and ``none`` resolved)."""
+        if self.init == "auto":
+            return AUTO_INIT[self.task]
+        return None if self.init in (None, "none") else self.init
 
     @property
     def name(self) -> str:

@@ -164,10 +164,10 @@ class Trainer:
         self.rows: list[dict[str, float]] = []
         self.stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
         """Finished episodes and the env's log of the current iteration (kept in checkpoints)."""
-        if cfg.init and not cfg.resume:
-            report = warm_start(self.alg, self.env, cfg.init)
+        if cfg.init_source and not cfg.resume:
+            report = warm_start(self.alg, self.env, cfg.init_source)
             if not self.quiet:
-                print(f"networks from {cfg.init}: {report}", flush=True)
+                print(f"networks from {cfg.init_source}: {report}", flush=True)
         if cfg.resume:
             self._resume(cfg.resume)
             if self.iteration >= cfg.iterations:
