@@ -30,6 +30,18 @@ def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
     assert priv[:, :-1].min() >= 0 and priv[:, :-1].max() <= 1
 
 
+def test_extremes_put_every_value_at_one_end_of_its_range() -> None:
+    cfg = DomainRandCfg(extremes=True)
+    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=1)
+    params = world.randomizer.params
+    for f in fields(params):
+        values = getattr(params, f.name)
+        low, high = world.randomizer.sampling_range(f.name)
+        at_low, at_high = np.isclose(values, low), np.isclose(values, high)
+        assert (at_low | at_high).all(), f.name
+        assert 0.3 < at_low.mean() < 0.7, f.name  # both ends, about equally often
+
+
 def test_one_draw_gives_the_values_of_one_uniform_draw_per_parameter() -> None:
     world = World(WorldCfg(), 4, seed=0, threads=1)
     dr = world.randomizer

@@ -42,6 +42,8 @@ class DomainRandCfg:
 
     Attributes:
         enabled: False samples every parameter at its nominal value.
+        extremes: every value at one end of its range, each end with probability 1/2 (the
+            soak command, ``scripts/soak.py``); False: uniform in the range.
         payload_kg: mass added to the trunk (paper: [-1, 2] kg).
         motor_stiffness_scale: factor on kp per joint (paper: 95-105 %).
         motor_damping_scale: factor on kd per joint (paper: 90-110 %).
@@ -75,6 +77,7 @@ class DomainRandCfg:
     """
 
     enabled: bool = True
+    extremes: bool = False
     payload_kg: Range = (-1.0, 2.0)
     motor_stiffness_scale: Range = (0.95, 1.05)
     motor_damping_scale: Range = (0.9, 1.1)
@@ -336,6 +339,8 @@ class DomainRandomizer:
             self.params.matrix[rows] = plan.nominal
         else:
             u = self.rng.random(n * plan.draw_width)
+            if self.cfg.extremes:
+                u = (u < 0.5).astype(u.dtype)
             # value (env i, column j) = u[n * (start of j's field in the draw) + i * (field width) + (j's place in it)]
             draw = n * plan.field_start + np.arange(n)[:, None] * plan.field_width + plan.place
             self.params.matrix[rows] = plan.low + plan.span * u[draw]
