@@ -52,7 +52,7 @@ def soak_chunk(terrain: str, num_envs: int, steps: int, seed: int) -> dict[str, 
                 obs, reward, _, _ = env.step(policy(obs))
             nonfinite += int((~torch.isfinite(obs["policy"])).any(dim=1).sum() + (~torch.isfinite(reward)).sum())
             done_steps += 1
-    except Exception as err:  # noqa: BLE001 - the soak reports any failure instead of stopping
+    except Exception as err:  # the soak reports any failure instead of stopping
         error = f"{type(err).__name__}: {err}"
     wall = time.perf_counter() - start
     unstable = int(env.world.unstable_resets)
