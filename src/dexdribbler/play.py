@@ -39,6 +39,8 @@ class PlayCfg:
         seed: seed of the env and the random policy.
         command: fixed command: the ball velocity (vx, vy) in m/s, world frame; for a
             locomotion policy (vx, vy[, yaw rate]) in the yaw frame. Empty keeps the sampled ones.
+        dribble_and_stop: the ``eval stop`` script: the ball 0.35 m ahead at the start, 1 m/s
+            along the robot's heading for 5 s, then 0 (dribbling policies; replaces --command).
     """
 
     policy: str = "zero"
@@ -50,6 +52,7 @@ class PlayCfg:
     height: int = 480
     seed: int = 0
     command: tuple[float, ...] = field(default_factory=tuple)
+    dribble_and_stop: bool = False
 
 
 def _has_display() -> bool:
@@ -59,6 +62,10 @@ def _has_display() -> bool:
 def _load_policy(cfg: PlayCfg, env: object):
     from dexdribbler.policies import scripted_policy
 
+    if cfg.policy.startswith("guided:"):
+        from dexdribbler.guidance.planner import guided_policy
+
+        return guided_policy(cfg.policy, env)  # type: ignore[arg-type]
     if cfg.checkpoint:
         from dexdribbler.learning.checkpoint import load_policy
 
@@ -70,7 +77,7 @@ def _make_env(cfg: PlayCfg):
     """The env of the played checkpoint's task and method (the dribbling task for scripted ones)."""
     from dexdribbler.tasks.env import DribbleEnv
 
-    if not cfg.checkpoint:
+    if not cfg.checkpoint or cfg.policy.startswith("guided:"):
         env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
         return DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
     from dexdribbler.learning.checkpoint import load_checkpoint, train_cfg_from_state
@@ -125,7 +132,7 @@ def run_play(cfg: PlayCfg) -> Path | None:
         raise ValueError(f"--command takes vx vy (and a yaw rate for locomotion), got {list(cfg.command)}")
     from dexdribbler.policies import SCRIPTED
 
-    if cfg.policy not in SCRIPTED and not cfg.checkpoint:
+    if cfg.policy not in SCRIPTED and not cfg.checkpoint and not cfg.policy.startswith("guided:"):
         cfg.checkpoint = cfg.policy
     headless = cfg.video is not None or not _has_display()
     if headless:
@@ -143,10 +150,28 @@ def run_play(cfg: PlayCfg) -> Path | None:
         data.qvel[:] = env.world.backend.qvel[0].cpu().numpy()
         mujoco.mj_forward(env.world.model, data)
 
+    script = None
+    if cfg.dribble_and_stop:
+        if hasattr(env, "velocity_command"):
+            raise ValueError("--dribble-and-stop needs a dribbling policy; this one is a locomotion policy")
+        from dexdribbler.eval.common import set_ball_ahead
+
+        heading = set_ball_ahead(env, 0.35)
+        env.reset_history()
+        obs = env.get_observations()
+        switch = round(5.0 / env.dt_s)
+        script = lambda t: heading if t < switch else torch.zeros_like(heading)  # noqa: E731
+    t = 0
+
     def step() -> None:
-        nonlocal obs
-        if cfg.command:
+        nonlocal obs, t
+        if script is not None:
+            env.command_w[:] = script(t)
+            env.observe_command()
+            obs["policy"] = env.history.reshape(env.num_envs, -1)
+        elif cfg.command:
             _set_command(env, cfg.command)
+        t += 1
         with torch.inference_mode():
             obs, *_ = env.step(policy(obs))
 
