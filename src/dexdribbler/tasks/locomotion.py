@@ -16,10 +16,12 @@ Policy step observation (47 values) and how it lines up with dribbling's (49):
     slots 0-43   projected gravity 3, joint position - default 12, joint velocity x 0.05 12,
                  last action 12, gait clock 4, body yaw 1      (identical in both tasks)
     slots 44-46  locomotion: velocity command (vx, vy, yaw rate), yaw frame
-                 dribbling:   ball position in the body frame 3, then the ball command 2
+                 dribbling:   ball position in the body frame 3, then the ball command 2 (yaw frame)
 
 so a dribbling policy starts from a locomotion policy's weights on slots 0-43 of every
-history step (``learning/transfer.py``).
+history step, and its ball command (slots 47-48) from the weights of the body command's
+(vx, vy) (slots 44-45): at first it walks at the ball's commanded velocity
+(``learning/transfer.py``).
 """
 
 from __future__ import annotations
