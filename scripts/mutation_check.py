@@ -32,6 +32,7 @@ class Fault:
 
 
 S, T, L, G = "src/dexdribbler/sim/", "src/dexdribbler/tasks/", "src/dexdribbler/learning/", "src/dexdribbler/guidance/"
+P, E = "src/dexdribbler/perception/", "src/dexdribbler/eval/"
 FAULTS = (
     # frames
     Fault("frame_unrotated", T + "state.py", '"base_lin_vel_b": body[:, 0],', '"base_lin_vel_b": base_vel,',
@@ -100,6 +101,37 @@ FAULTS = (
           '_copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], latent, 0.0)',
           '_copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], latent, None)',
           ("tests/learning/test_transfer.py",)),
+    Fault("transfer_command_alias_dropped", L + "transfer.py",
+          'ALIASES = {"command_yaw": ("velocity_command_yaw", 0)}', "ALIASES = {}",
+          ("tests/learning/test_transfer.py",)),
+    Fault("resume_forgets_episode_stats", L + "runner.py",
+          'self.stats.load_state_dict(state["episode_stats"])', "pass", ("tests/learning/test_runner.py",)),
+    # the command the policy sees, the guided baseline, the shaping's free feet
+    Fault("command_left_in_world_frame", T + "env.py",
+          "return [self.ball_observed_b, rotate_yaw_inverse(s.yaw, self.command_w)]",
+          "return [self.ball_observed_b, self.command_w]", ("tests/tasks/test_wiring.py",)),
+    Fault("planner_v_ref_unrotated", G + "planner.py", "v_yaw = rotate_yaw_inverse(yaw, v_ref_w).clamp(-1.0, 1.0)",
+          "v_yaw = v_ref_w.clamp(-1.0, 1.0)", ("tests/guidance/test_planner.py",)),
+    Fault("shaping_free_foot_radius_dropped", G + "shaping.py",
+          "near = near_ball_mask(foot_pos_w, ball_pos_w, ball_radius_m + cfg.near_ball_surface_m)",
+          "near = near_ball_mask(foot_pos_w, ball_pos_w, cfg.near_ball_surface_m)", ("tests/tasks/test_wiring.py",)),
+    # perception
+    Fault("kalman_no_velocity_in_predict", P + "kalman.py",
+          "self.F = np.block([[np.eye(2), self.dt_s * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])",
+          "self.F = np.block([[np.eye(2), 0 * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])",
+          ("tests/perception/test_kalman.py",)),
+    Fault("kalman_covariance_not_reduced", P + "kalman.py", "self.P = (np.eye(4) - K @ H) @ self.P",
+          "self.P = self.P", ("tests/perception/test_kalman.py",)),
+    Fault("fisheye_not_equidistant", P + "camera.py", "rho > 1e-12, self.focal_px * theta / np.maximum(rho, 1e-12),",
+          "rho > 1e-12, self.focal_px * np.tan(theta) / np.maximum(rho, 1e-12),",
+          ("tests/perception/test_geometry.py",)),
+    Fault("observer_rotation_ignored", P + "observer.py",
+          "v -= np.cross(np.asarray(base_ang_vel_b, dtype=float), p)[:2]", "pass",
+          ("tests/perception/test_observer.py",)),
+    # evaluation
+    Fault("ate_against_the_robot", E + "experiments.py",
+          "return np.linalg.norm(command_w - ball_vel_w, axis=-1).mean(axis=0)",
+          "return np.linalg.norm(command_w, axis=-1).mean(axis=0)", ("tests/eval/test_experiments.py",)),
     Fault("checkpoint_unsafe_load", L + "checkpoint.py",
           'state = torch.load(path, map_location="cpu", weights_only=True)',
           'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/learning/test_policy_file.py",)),

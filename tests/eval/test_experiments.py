@@ -10,7 +10,18 @@ import pytest
 
 from dexdribbler.cli import main as cli
 from dexdribbler.eval.common import resolve_policy_spec
-from dexdribbler.eval.experiments import ate_commands, run_ate, run_circle, run_stop
+from dexdribbler.eval.experiments import absolute_tracking_error, ate_commands, run_ate, run_circle, run_stop
+
+
+def test_the_ate_is_zero_for_a_ball_that_moves_as_commanded_and_the_speed_for_one_at_rest() -> None:
+    command = np.random.default_rng(0).uniform(-1, 1, (100, 3, 2))
+    np.testing.assert_allclose(absolute_tracking_error(command, command), 0.0)
+    lagging = command * 0.5
+    np.testing.assert_allclose(
+        absolute_tracking_error(command, lagging), 0.5 * np.linalg.norm(command, axis=-1).mean(0)
+    )
+    still = absolute_tracking_error(command, np.zeros_like(command))
+    np.testing.assert_allclose(still, np.linalg.norm(command, axis=-1).mean(axis=0))
 
 
 def test_zero_policy_ate_is_the_mean_command_speed_where_the_ball_stays_still() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dexdribbler.perception.kalman import KalmanCfg
-from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
+from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera, relative_velocity_b
 from dexdribbler.sim.robots import get_robot
 from tests.perception.test_geometry import _ball_box
 
@@ -74,3 +74,14 @@ def test_geometric_noise_weights_each_model_by_its_geometry() -> None:
 def test_unknown_camera_is_named() -> None:
     with pytest.raises(ValueError, match="has no camera 'rear'"):
         MountedCamera.from_robot(get_robot("go1"), "rear")
+
+
+def test_the_relative_ball_velocity_subtracts_the_base_motion_and_its_turn() -> None:
+    """d/dt of the body-frame ball position = v_ball - v_base - omega x p."""
+    ball_b = np.array([1.0, 0.5])
+    still = relative_velocity_b(np.zeros(3), np.zeros(3), np.zeros(3), ball_b)
+    np.testing.assert_allclose(still, [0.0, 0.0])
+    walking = relative_velocity_b(np.array([0.3, 0.0, 0.0]), np.array([1.0, 0.2, 0.0]), None, ball_b)
+    np.testing.assert_allclose(walking, [-0.7, -0.2])
+    turning = relative_velocity_b(np.zeros(3), None, np.array([0.0, 0.0, 2.0]), ball_b)
+    np.testing.assert_allclose(turning, [2.0 * 0.5, -2.0 * 1.0])  # -(w x p) = (w p_y, -w p_x)

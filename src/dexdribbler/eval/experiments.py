@@ -35,6 +35,12 @@ def ate_commands(num_runs: int, duration_s: float, interval_s: float, seed: int,
     return (2.0 * torch.rand(segments, num_runs, 2, generator=gen) - 1.0) * speed
 
 
+def absolute_tracking_error(command_w: np.ndarray, ball_vel_w: np.ndarray) -> np.ndarray:
+    """ATE of each run, (N,): the time mean of |c - v_ball| (world, horizontal) over the
+    (steps, N, 2) records."""
+    return np.linalg.norm(command_w - ball_vel_w, axis=-1).mean(axis=0)
+
+
 def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
             interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
             ) -> dict[str, object]:  # fmt: skip
@@ -50,8 +56,7 @@ def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s
     out = rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)], steps, f"ate {terrain}",
                   observe=hook)  # fmt: skip
     env.close()
-    error = np.linalg.norm(out.command_w - out.ball_vel_w, axis=-1)  # (steps, N)
-    ate = error.mean(axis=0)
+    ate = absolute_tracking_error(out.command_w, out.ball_vel_w)
     return {
         "terrain": terrain,
         "ate_mps": ate.tolist(),
