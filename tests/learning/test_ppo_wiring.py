@@ -10,6 +10,7 @@ import pytest
 import torch
 from rsl_rl.algorithms import PPO
 
+from dexdribbler.learning.checkpoint import load_checkpoint
 from dexdribbler.learning.progress import IterationStats
 from dexdribbler.learning.runner import Trainer
 from tests.learning.helpers import tiny_cfg
@@ -85,3 +86,48 @@ def test_the_estimator_loss_falls_and_its_weights_move(tmp_path: Path) -> None:
     assert _estimator_mse(alg, storage) < 0.9 * first
     assert all(not torch.equal(v, before[k]) for k, v in alg.actor.state_dict().items() if k.startswith("estimator."))
     trainer.close()
+
+
+def test_a_frozen_actor_keeps_its_weights_while_the_critic_learns(tmp_path: Path) -> None:
+    """The critic warm-up of a warm start: only the value loss, no learning-rate change."""
+    trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16), quiet=True)
+    alg = trainer.alg
+    alg.train_mode()
+    stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
+    stats.begin()
+    trainer.collect(trainer.env.get_observations(), stats)
+    actor = {k: v.clone() for k, v in alg.actor.state_dict().items() if "normalizer" not in k}
+    critic = {k: v.clone() for k, v in alg.critic.state_dict().items() if "normalizer" not in k}
+    lr = alg.learning_rate
+    alg.actor_frozen = True
+    alg.update()
+    assert all(torch.equal(alg.actor.state_dict()[k], v) for k, v in actor.items())
+    assert any(not torch.equal(alg.critic.state_dict()[k], v) for k, v in critic.items())
+    assert alg.learning_rate == lr
+    trainer.close()
+
+
+def test_a_warm_start_from_a_policy_file_warms_the_critic_up_first(tmp_path: Path) -> None:
+    from dexdribbler.learning.policy_file import write_policy_file
+
+    source = Trainer(tiny_cfg(tmp_path, iterations=1, run_name="src"), quiet=True)
+    source.learn()
+    source.close()
+    write_policy_file(load_checkpoint(source.run_dir / "last.pt"), tmp_path / "policy.pt")
+    trainer = Trainer(tiny_cfg(tmp_path, init=str(tmp_path / "policy.pt"), critic_warmup_iterations=2,
+                               iterations=3, run_name="dst"), quiet=True)  # fmt: skip
+    assert trainer.critic_warmup == 2
+    frozen = []
+    original = trainer.alg.update
+
+    def update():
+        frozen.append(trainer.alg.actor_frozen)
+        return original()
+
+    trainer.alg.update = update
+    trainer.learn()
+    assert frozen == [True, True, False]
+    with_critic = Trainer(tiny_cfg(tmp_path, init=str(source.run_dir / "last.pt"), run_name="d2"), quiet=True)
+    assert with_critic.critic_warmup == 0  # a checkpoint's critic carries over: no warm-up
+    trainer.close()
+    with_critic.close()

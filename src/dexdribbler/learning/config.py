@@ -169,6 +169,9 @@ class TrainCfg:
             inputs at zero weight (``learning/transfer.py``); the optimiser starts fresh.
             ``auto``: the dribbling task starts from ``pretrained:go1_locomotion`` (the staged
             recipe), the locomotion task from scratch; ``none``: from scratch.
+        critic_warmup_iterations: with ``init`` from a source without a critic (a shipped
+            policy file), the first this many iterations update only the critic; the actor and
+            estimator act as transferred (``EstimatorPPO.actor_frozen``).
         overwrite: empty a run folder that already holds a run before training into it (without
             it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
@@ -203,6 +206,7 @@ class TrainCfg:
     shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
     init: str | None = "auto"
+    critic_warmup_iterations: int = 20
     overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None
@@ -226,6 +230,8 @@ class TrainCfg:
         for name in ("num_envs", "iterations", "save_interval", "keep_last"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.critic_warmup_iterations < 0:
+            raise ValueError(f"--critic-warmup-iterations must be >= 0, got {self.critic_warmup_iterations}")
         if self.dr_curriculum_iterations < 0:
             raise ValueError(f"--dr-curriculum-iterations must be >= 0, got {self.dr_curriculum_iterations}")
         if self.shaping not in ("preset", "paper", "released", "off"):

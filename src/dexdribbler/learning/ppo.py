@@ -28,6 +28,11 @@ class EstimatorPPO(PPO):
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self.estimator_loss_coef = estimator_loss_coef
         self.estimator_slices: dict[str, slice] = {}
+        self.actor_frozen = False
+        """Update only the critic (the value loss): the first iterations of a warm start whose
+        source has no critic (``TrainCfg.critic_warmup_iterations``), so that the first policy
+        updates see advantages from a value function of the transferred policy, not a random
+        one. The learning rate is not adapted meanwhile (the KL is 0)."""
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -86,7 +91,7 @@ class EstimatorPPO(PPO):
             kl_mean = torch.zeros(())
             with torch.no_grad():
                 kl_mean = self.actor.get_kl_divergence(batch.old_distribution_params, params).mean()  # type: ignore[arg-type]
-            if self.desired_kl is not None and self.schedule == "adaptive":
+            if self.desired_kl is not None and self.schedule == "adaptive" and not self.actor_frozen:
                 self._adapt_learning_rate(kl_mean.clone())
             ratio = torch.exp(log_prob - torch.squeeze(batch.old_actions_log_prob))  # type: ignore[arg-type]
             advantages = torch.squeeze(batch.advantages)  # type: ignore[arg-type]
@@ -99,12 +104,15 @@ class EstimatorPPO(PPO):
             else:
                 value_loss = (batch.returns - values).pow(2).mean()
             estimator_loss, per_group = self.actor.estimator_losses(self.estimator_slices)
-            loss = (
-                surrogate
-                + self.value_loss_coef * value_loss
-                - self.entropy_coef * entropy.mean()
-                + self.estimator_loss_coef * estimator_loss
-            )
+            if self.actor_frozen:
+                loss = self.value_loss_coef * value_loss
+            else:
+                loss = (
+                    surrogate
+                    + self.value_loss_coef * value_loss
+                    - self.entropy_coef * entropy.mean()
+                    + self.estimator_loss_coef * estimator_loss
+                )
             self.optimizer.zero_grad()
             loss.backward()
             if self.is_multi_gpu:

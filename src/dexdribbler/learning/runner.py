@@ -164,6 +164,13 @@ class Trainer:
         self.rows: list[dict[str, float]] = []
         self.stats = IterationStats(self.env.num_envs, cfg.device, self.env.dt_s)
         """Finished episodes and the env's log of the current iteration (kept in checkpoints)."""
+        self.critic_warmup = 0
+        """Iterations at the start that update only the critic (a warm start without a critic)."""
+        if cfg.init_source:
+            from dexdribbler.learning.checkpoint import load_checkpoint
+
+            has_critic = "critic" in load_checkpoint(cfg.init_source)
+            self.critic_warmup = 0 if has_critic else cfg.critic_warmup_iterations
         if cfg.init_source and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init_source)
             if not self.quiet:
@@ -281,6 +288,7 @@ class Trainer:
             t0 = time.perf_counter()
             self.env.world.randomizer.scale = dr_scale(self.iteration, cfg.dr_curriculum_iterations)
             stats.begin()
+            self.alg.actor_frozen = self.iteration < self.critic_warmup
             obs = self.collect(obs, stats)
             t1 = time.perf_counter()
             losses = self.alg.update()
