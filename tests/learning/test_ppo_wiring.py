@@ -89,20 +89,23 @@ def test_the_estimator_loss_falls_and_its_weights_move(tmp_path: Path) -> None:
 
 
 def test_a_frozen_actor_keeps_its_weights_while_the_critic_learns(tmp_path: Path) -> None:
-    """The critic warm-up of a warm start: only the value loss, no learning-rate change."""
+    """The critic warm-up of a warm start: the policy head and std fixed, critic and estimator
+    learn, no learning-rate change."""
     trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16), quiet=True)
     alg = trainer.alg
     alg.train_mode()
     stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
     stats.begin()
     trainer.collect(trainer.env.get_observations(), stats)
-    actor = {k: v.clone() for k, v in alg.actor.state_dict().items() if "normalizer" not in k}
+    actor = {k: v.clone() for k, v in alg.actor.state_dict().items() if k.startswith(("mlp.", "distribution."))}
     critic = {k: v.clone() for k, v in alg.critic.state_dict().items() if "normalizer" not in k}
+    estimator = {k: v.clone() for k, v in alg.actor.state_dict().items() if k.startswith("estimator.")}
     lr = alg.learning_rate
     alg.actor_frozen = True
     alg.update()
     assert all(torch.equal(alg.actor.state_dict()[k], v) for k, v in actor.items())
     assert any(not torch.equal(alg.critic.state_dict()[k], v) for k, v in critic.items())
+    assert any(not torch.equal(v, estimator[k]) for k, v in alg.actor.state_dict().items() if k in estimator)
     assert alg.learning_rate == lr
     trainer.close()
 

@@ -121,8 +121,9 @@ def cpu_ppo() -> PPOCfg:
 
 
 def stage_kickoff() -> KickoffCfg:
-    """Half the training episodes start behind the ball, facing the command."""
-    return KickoffCfg(fraction=0.5)
+    """Every training episode starts behind the ball, facing the command (the warm-started
+    walker then pushes it at once; later commands point anywhere)."""
+    return KickoffCfg(fraction=1.0)
 
 
 def stage_guidance() -> GuidanceCfg:
@@ -132,9 +133,9 @@ def stage_guidance() -> GuidanceCfg:
 
 
 def stage_rewards() -> RewardCfg:
-    """The DribbleBot set plus body-velocity tracking of the ball command at scale 1 (keeps the
+    """The DribbleBot set plus body-velocity tracking of the ball command at scale 2 (keeps the
     warm-started walker walking while the ball terms take over; 0 in the released set)."""
-    return RewardCfg(scales=RewardScales(tracking_lin_vel=1.0))
+    return RewardCfg(scales=RewardScales(tracking_lin_vel=2.0))
 
 
 AUTO_INIT = {"dribble": "pretrained:go1_locomotion", "locomotion": None}
@@ -179,11 +180,11 @@ class TrainCfg:
         save_interval: checkpoint every this many iterations.
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
         kickoff: share of training episodes that start behind the ball, facing the command
-            (``tasks/commands.py``; default 0.5; 0: every start random).
+            (``tasks/commands.py``; default 1; 0: every start random).
         guidance: the feedback controller of the dynamic supervision (used where the preset
             shapes; logged for all; default: the paper's law saturated at 1 m/s).
         rewards: the reward terms' scales and kernels (default: the released DribbleBot values,
-            notes section 5, plus ``tracking_lin_vel`` 1; identical for the three presets).
+            notes section 5, plus ``tracking_lin_vel`` 2; identical for the three presets).
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.

@@ -29,10 +29,12 @@ class EstimatorPPO(PPO):
         self.estimator_loss_coef = estimator_loss_coef
         self.estimator_slices: dict[str, slice] = {}
         self.actor_frozen = False
-        """Update only the critic (the value loss): the first iterations of a warm start whose
-        source has no critic (``TrainCfg.critic_warmup_iterations``), so that the first policy
-        updates see advantages from a value function of the transferred policy, not a random
-        one. The learning rate is not adapted meanwhile (the KL is 0)."""
+        """Update the critic and the estimator only (value and estimator losses; the policy head
+        and the action std keep their weights): the first iterations of a warm start whose source
+        has no critic (``TrainCfg.critic_warmup_iterations``), so that the first policy updates
+        see advantages from a value function of the transferred policy, not a random one, and
+        an estimator already fitted to the new targets. The learning rate is not adapted
+        meanwhile (the KL is 0)."""
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -104,8 +106,8 @@ class EstimatorPPO(PPO):
             else:
                 value_loss = (batch.returns - values).pow(2).mean()
             estimator_loss, per_group = self.actor.estimator_losses(self.estimator_slices)
-            if self.actor_frozen:
-                loss = self.value_loss_coef * value_loss
+            if self.actor_frozen:  # the policy head keeps its weights; critic and estimator learn
+                loss = self.value_loss_coef * value_loss + self.estimator_loss_coef * estimator_loss
             else:
                 loss = (
                     surrogate
