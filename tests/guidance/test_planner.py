@@ -22,8 +22,10 @@ def test_the_command_is_v_ref_in_the_yaw_frame_and_a_turn_towards_the_ball() -> 
     command = planner_command(v_ref_w, yaw, ball_b, yaw_gain=2.0)
     # heading +y: a world +y velocity is forward; the ball 45 deg left: turn left 2 x pi/4 -> clipped 1
     torch.testing.assert_close(command[0], torch.tensor([0.5, 0.0, 1.0]), atol=1e-6, rtol=0)
-    # clipped to the walker's trained range; a small right turn
-    torch.testing.assert_close(command[1], torch.tensor([1.0, -0.2, 2.0 * math.atan2(-0.05, 1.0)]), atol=1e-6, rtol=0)
+    # saturated at 1 m/s, direction kept (the walker's trained range); a small right turn
+    norm = math.hypot(3.0, 0.2)
+    expected = torch.tensor([3.0 / norm, -0.2 / norm, 2.0 * math.atan2(-0.05, 1.0)])
+    torch.testing.assert_close(command[1], expected, atol=1e-6, rtol=0)
 
 
 @pytest.fixture(scope="module")

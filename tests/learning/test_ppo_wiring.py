@@ -130,6 +130,11 @@ def test_a_warm_start_from_a_policy_file_warms_the_critic_up_first(tmp_path: Pat
     trainer.alg.update = update
     trainer.learn()
     assert frozen == [True, True, False]
+    # a resume keeps the run's warm-up whatever --init says now
+    resumed = Trainer(tiny_cfg(tmp_path, init="none", resume=str(trainer.run_dir / "model_2.pt"), iterations=3,
+                               run_name="dst"), quiet=True)  # fmt: skip
+    assert resumed.critic_warmup == 2 and resumed.iteration == 2
+    resumed.close()
     with_critic = Trainer(tiny_cfg(tmp_path, init=str(source.run_dir / "last.pt"), run_name="d2"), quiet=True)
     assert with_critic.critic_warmup == 0  # a checkpoint's critic carries over: no warm-up
     trainer.close()

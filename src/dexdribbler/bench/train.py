@@ -71,7 +71,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         train = TrainCfg(
             task=cfg.task, method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1,
             threads=cfg.threads, device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo,
-            save_interval=10**6, compile=cfg.compile, precision=precision,  # type: ignore[arg-type]
+            save_interval=10**6, compile=cfg.compile, precision=precision, init="none",  # type: ignore[arg-type]
         )  # fmt: skip
         trainer = Trainer(train, quiet=True)
         physics = {"s": 0.0}

@@ -5,14 +5,15 @@ of the locomotion stage is commanded at every control step by the guidance's ref
 velocity v_ref (``guidance/feedback.py``, the same controller and gains that shape the
 DexDribbler reward) and a yaw rate that turns the body towards the ball:
 
-    c_xy  = clip(R_z(-yaw) v_ref_w, -1, 1)           (yaw frame, m/s)
+    c_xy  = sat(R_z(-yaw) v_ref_w, 1)                (yaw frame, m/s; length at most 1)
     c_yaw = clip(k_yaw atan2(y_ball,b, x_ball,b), -1, 1)   (rad/s)
 
 with the ball position the policy observes (``ball_observed_b``: lagged by the camera rate).
 v_ref is the env's own (``DribbleEnv.guidance_state``): it is computed from the simulator's
 ball and body state, as during training, so the figures are an upper bound on what the same
-planner reaches with perceived ball velocities. The clip is the range the walker was trained
-on (``tasks/locomotion.py``). Nothing here is trained: the baseline shows what the guidance
+planner reaches with perceived ball velocities. The saturation (direction kept) and the clip
+keep the command inside the range the walker was trained on (``tasks/locomotion.py``);
+training saturates v_ref at 1 m/s too (``TrainCfg.guidance``). Nothing here is trained: the baseline shows what the guidance
 alone achieves with a walking policy under it.
 """
 
@@ -23,6 +24,7 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDict
 
+from dexdribbler.guidance.feedback import saturate
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.state import rotate_yaw_inverse
 
@@ -35,7 +37,7 @@ same in both tasks (``docs/learning.md``)."""
 def planner_command(v_ref_w: torch.Tensor, yaw: torch.Tensor, ball_b: torch.Tensor, yaw_gain: float) -> torch.Tensor:
     """(N, 3) locomotion command (vx, vy yaw frame; yaw rate) from v_ref (world, (N, 2)), the
     body yaw (N,) and the observed ball position (body frame, (N, >= 2))."""
-    v_yaw = rotate_yaw_inverse(yaw, v_ref_w).clamp(-1.0, 1.0)
+    v_yaw = saturate(rotate_yaw_inverse(yaw, v_ref_w), 1.0)
     turn = (yaw_gain * torch.atan2(ball_b[:, 1], ball_b[:, 0])).clamp(-1.0, 1.0)
     return torch.cat([v_yaw, turn[:, None]], dim=-1)
 

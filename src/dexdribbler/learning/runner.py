@@ -166,7 +166,7 @@ class Trainer:
         """Finished episodes and the env's log of the current iteration (kept in checkpoints)."""
         self.critic_warmup = 0
         """Iterations at the start that update only the critic (a warm start without a critic)."""
-        if cfg.init_source:
+        if cfg.init_source and not cfg.resume:
             from dexdribbler.learning.checkpoint import load_checkpoint
 
             has_critic = "critic" in load_checkpoint(cfg.init_source)
@@ -203,6 +203,7 @@ class Trainer:
             "best_reward": self.best_reward,
             "rows": self.rows,
             "episode_stats": self.stats.state_dict(),
+            "critic_warmup": self.critic_warmup,
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy_global": np.random.get_state(),
@@ -232,6 +233,7 @@ class Trainer:
         self.rows = list(state["rows"])
         if "episode_stats" in state:  # checkpoints before it was kept start without them
             self.stats.load_state_dict(state["episode_stats"])
+        self.critic_warmup = int(state.get("critic_warmup", 0))  # the run's own, not the command line's
         rng = state["rng"]
         torch.set_rng_state(rng["torch"])
         np.random.set_state(rng["numpy_global"])

@@ -69,7 +69,7 @@ def _copy_columns(target: torch.Tensor, source: torch.Tensor, pairs: list[tuple[
         target.fill_(fill)
     if pairs:
         new, old = (torch.tensor(p) for p in zip(*pairs, strict=True))
-        target[..., new] = source[..., old].to(target.dtype)
+        target[..., new] = source[..., old].to(target.device, target.dtype)
 
 
 def _copy_normalizer(new: dict[str, torch.Tensor], old: dict[str, torch.Tensor], prefix: str, pairs) -> None:
