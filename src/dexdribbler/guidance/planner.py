@@ -13,8 +13,8 @@ v_ref is the env's own (``DribbleEnv.guidance_state``): it is computed from the 
 ball and body state, as during training, so the figures are an upper bound on what the same
 planner reaches with perceived ball velocities. The saturation (direction kept) and the clip
 keep the command inside the range the walker was trained on (``tasks/locomotion.py``);
-training saturates v_ref at 1 m/s too (``TrainCfg.guidance``). Nothing here is trained: the baseline shows what the guidance
-alone achieves with a walking policy under it.
+training saturates v_ref at 1 m/s too (``TrainCfg.guidance``). Nothing here is trained: the
+baseline shows what the guidance alone achieves with a walking policy under it.
 """
 
 from __future__ import annotations
