@@ -96,6 +96,15 @@ def test_combine_is_positive_times_exp_negative() -> None:
     assert r.item() == pytest.approx(4.0 * 0.02 * math.exp(-5.0 * 0.02 * 0.1 / 0.02))
 
 
+def test_the_additive_combination_sums_and_clips_at_zero() -> None:
+    stacked = torch.tensor([[1.0, 1.0], [0.1, 5.0]])  # (terms, envs): a positive and a penalty term
+    positive, negative = torch.tensor([0.08, 0.0]), torch.tensor([0.0, -0.1])
+    r = R.combine_stacked(stacked, positive, negative, 0.02, additive=True)
+    torch.testing.assert_close(r, torch.tensor([0.08 - 0.01, 0.0]))  # the second: 0.08 - 0.5 < 0 -> 0
+    with pytest.raises(ValueError, match=r"--rewards\.combination must be multiplicative or additive"):
+        R.RewardCfg(combination="product")  # type: ignore[arg-type]
+
+
 def test_terminations() -> None:
     assert T.illegal_contact(torch.tensor([[0.5, 2.0], [0.1, 0.2]]), 1.0).tolist() == [True, False]
     base = torch.zeros(2, 3)

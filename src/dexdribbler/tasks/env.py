@@ -334,7 +334,7 @@ class DribbleEnv(VecEnv):
         if set(terms) != set(self._term_names):
             raise RuntimeError(f"reward terms {sorted(terms)} differ from RewardScales {sorted(self._term_names)}")
         stacked = torch.stack([terms[name] for name in self._term_names])  # (T, N)
-        reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma)
+        reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma, rc.combination == "additive")
         # dynamic supervision (training only; never an observation)
         self.integral_w.copy_(
             integrate_relative_velocity(self.integral_w, s.ball_vel_w[:, :2], s.base_lin_vel_w[:, :2], self.dt_s)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Literal
 
 import torch
 
@@ -61,6 +62,9 @@ class RewardCfg:
         ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
         body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
+        combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
+            ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
+            robot standing beside the ball then no longer earns more by moving less).
         collision_threshold_n: contact force above which a penalised body counts.
         soft_joint_limit: fraction of each joint range inside which dof_pos_limits is 0.
     """
@@ -71,6 +75,7 @@ class RewardCfg:
     ball_vel_sigma: float = 0.25
     body_vel_sigma: float = 0.25
     negative_sigma: float = 0.02
+    combination: Literal["multiplicative", "additive"] = "multiplicative"
     collision_threshold_n: float = 0.1
     soft_joint_limit: float = 0.9
 
@@ -78,6 +83,8 @@ class RewardCfg:
         for name in ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        if self.combination not in ("multiplicative", "additive"):
+            raise ValueError(f"--rewards.combination must be multiplicative or additive, got {self.combination!r}")
         if not 0 < self.soft_joint_limit <= 1:
             raise ValueError(f"--rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
 
@@ -207,11 +214,17 @@ def scale_vectors(names: list[str], scales: RewardScales, dt_s: float) -> tuple[
 
 
 def combine_stacked(
-    stacked: torch.Tensor, positive_w: torch.Tensor, negative_w: torch.Tensor, negative_sigma: float
+    stacked: torch.Tensor,
+    positive_w: torch.Tensor,
+    negative_w: torch.Tensor,
+    negative_sigma: float,
+    additive: bool = False,
 ) -> torch.Tensor:
     """r = r_pos exp(r_neg / sigma) from term-major stacked terms (T, N) and the group weights
     (T,). Term-major because stacking T tensors of (N,) along a new first dim is a plain copy
     of each, several times faster on the CPU than interleaving them into (N, T)."""
+    if additive:  # r = max(r_pos + r_neg, 0)
+        return ((positive_w + negative_w) @ stacked).clamp_min(0.0)
     return (positive_w @ stacked) * torch.exp((negative_w @ stacked) / negative_sigma)
 
 
