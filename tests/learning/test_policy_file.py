@@ -57,3 +57,19 @@ def test_pretrained_names_are_verified_against_the_manifest(monkeypatch: pytest.
     monkeypatch.setattr(policy_file, "manifest", lambda: {name: {**entry, "sha256": "0" * 64}})
     with pytest.raises(ValueError, match="checksum"):
         policy_file.resolve(f"pretrained:{name}")
+
+
+@pytest.mark.parametrize("name", sorted(policy_file.manifest()))
+def test_every_shipped_policy_verifies_loads_and_acts_in_its_task(name: str) -> None:
+    from dexdribbler.learning.checkpoint import load_checkpoint, load_policy, train_cfg_from_state
+    from dexdribbler.learning.runner import make_env
+
+    entry = policy_file.manifest()[name]
+    assert entry["command"] and entry["figures"] and entry["iteration"] >= 1
+    state = load_checkpoint(f"pretrained:{name}")
+    assert "optimizer" not in state and "critic" not in state
+    env = make_env(train_cfg_from_state(state, num_envs=2), 2, seed=0, threads=1)
+    assert (state["train_cfg"]["task"] == "locomotion") == (entry["task"] == "locomotion")
+    actions = load_policy(f"pretrained:{name}", env)(env.get_observations())
+    assert actions.shape == (2, 12) and torch.isfinite(actions).all() and actions.abs().max() > 1e-3
+    env.close()
