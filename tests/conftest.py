@@ -13,6 +13,18 @@ SHARED = REPO_ROOT.parent / "shared"
 MENAGERIE_GO1 = SHARED / "reference-models" / "unitree_go1"
 
 
+@pytest.fixture(scope="session")
+def locomotion_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """last.pt of a 2-iteration tiny locomotion run (warm starts, the guided baseline)."""
+    from dexdribbler.learning.runner import Trainer
+    from tests.learning.helpers import tiny_cfg
+
+    trainer = Trainer(tiny_cfg(tmp_path_factory.mktemp("loco"), task="locomotion", iterations=2), quiet=True)
+    trainer.learn()
+    trainer.close()
+    return trainer.run_dir / "last.pt"
+
+
 @pytest.fixture
 def menagerie_go1() -> Path:
     """The Menagerie Go1 folder beside the checkout (comparison only), or skip."""

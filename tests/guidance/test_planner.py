@@ -28,13 +28,9 @@ def test_the_command_is_v_ref_in_the_yaw_frame_and_a_turn_towards_the_ball() -> 
     torch.testing.assert_close(command[1], expected, atol=1e-6, rtol=0)
 
 
-@pytest.fixture(scope="module")
-def walker(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("walker")
-    trainer = Trainer(tiny_cfg(tmp, task="locomotion", iterations=1), quiet=True)
-    trainer.learn()
-    trainer.close()
-    return trainer.run_dir / "last.pt"
+@pytest.fixture
+def walker(locomotion_run: Path) -> Path:
+    return locomotion_run
 
 
 def test_the_walker_sees_the_shared_slots_and_the_planner_command(walker: Path) -> None:

@@ -16,14 +16,20 @@ from dexdribbler.learning.runner import Trainer
 from tests.learning.helpers import tiny_cfg
 
 
-@pytest.fixture
-def rollout(tmp_path: Path):
+def _collected(tmp_path: Path) -> Trainer:
+    """A tiny trainer whose storage holds one collected rollout."""
     trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16), quiet=True)
-    alg = trainer.alg
-    alg.train_mode()
+    trainer.alg.train_mode()
     stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
     stats.begin()
     trainer.collect(trainer.env.get_observations(), stats)
+    return trainer
+
+
+@pytest.fixture
+def rollout(tmp_path: Path):
+    trainer = _collected(tmp_path)
+    alg = trainer.alg
     yield trainer, copy.deepcopy(alg.storage), copy.deepcopy((alg.actor.state_dict(), alg.critic.state_dict()))
     trainer.close()
 
@@ -91,12 +97,8 @@ def test_the_estimator_loss_falls_and_its_weights_move(tmp_path: Path) -> None:
 def test_a_frozen_actor_keeps_its_weights_while_the_critic_learns(tmp_path: Path) -> None:
     """The critic warm-up of a warm start: the policy head and std fixed, critic and estimator
     learn, no learning-rate change."""
-    trainer = Trainer(tiny_cfg(tmp_path, precision="fp32", num_envs=16), quiet=True)
+    trainer = _collected(tmp_path)
     alg = trainer.alg
-    alg.train_mode()
-    stats = IterationStats(trainer.env.num_envs, "cpu", trainer.env.dt_s)
-    stats.begin()
-    trainer.collect(trainer.env.get_observations(), stats)
     actor = {k: v.clone() for k, v in alg.actor.state_dict().items() if k.startswith(("mlp.", "distribution."))}
     critic = {k: v.clone() for k, v in alg.critic.state_dict().items() if "normalizer" not in k}
     estimator = {k: v.clone() for k, v in alg.actor.state_dict().items() if k.startswith("estimator.")}

@@ -14,15 +14,6 @@ from dexdribbler.learning.transfer import column_map
 from tests.learning.helpers import tiny_cfg
 
 
-@pytest.fixture(scope="module")
-def locomotion_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("loco")
-    trainer = Trainer(tiny_cfg(tmp, task="locomotion", iterations=2), quiet=True)
-    trainer.learn()
-    trainer.close()
-    return trainer.run_dir / "last.pt"
-
-
 def test_the_ball_command_takes_the_columns_of_the_body_velocity_command() -> None:
     new = [("gait", slice(0, 4)), ("ball_pos_b", slice(4, 7)), ("command_yaw", slice(7, 9))]
     old = [("gait", slice(0, 4)), ("velocity_command_yaw", slice(4, 7))]

@@ -167,12 +167,8 @@ class Trainer:
         self.critic_warmup = 0
         """Iterations at the start that update only the critic (a warm start without a critic)."""
         if cfg.init_source and not cfg.resume:
-            from dexdribbler.learning.checkpoint import load_checkpoint
-
-            has_critic = "critic" in load_checkpoint(cfg.init_source)
-            self.critic_warmup = 0 if has_critic else cfg.critic_warmup_iterations
-        if cfg.init_source and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init_source)
+            self.critic_warmup = 0 if report["critic"] else cfg.critic_warmup_iterations
             if not self.quiet:
                 print(f"networks from {cfg.init_source}: {report}", flush=True)
         if cfg.resume:
