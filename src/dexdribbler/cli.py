@@ -33,6 +33,9 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.bench.train import BenchTrainCfg
     from dexdribbler.bench.train import main as bench_train
+    from dexdribbler.deploy.log import ReplayCfg, replay
+    from dexdribbler.deploy.runtime import DeployCfg
+    from dexdribbler.deploy.runtime import main as deploy
     from dexdribbler.describe import DescribeCfg
     from dexdribbler.describe import main as describe
     from dexdribbler.eval import report as ev
@@ -78,6 +81,8 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("perception", "eval"): Command(
             PerceptionEvalCfg, perception_eval, "observer RMSE on rendered dribbling; ATE with perceived ball"
         ),
+        ("deploy", "replay"): Command(ReplayCfg, replay, "re-run observer and policy on a deploy log; plots"),
+        ("deploy",): Command(DeployCfg, deploy, "run an exported dribbler on a robot: safety, ball observer, log"),
         ("describe",): Command(DescribeCfg, describe, "observation layout, reward terms, robot, terrains, DR ranges"),
         ("play",): Command(PlayCfg, play, "run a scripted or trained policy: viewer, or an MP4 when headless"),
     }

@@ -103,12 +103,25 @@ def test_a_frozen_actor_keeps_its_weights_while_the_critic_learns(tmp_path: Path
     critic = {k: v.clone() for k, v in alg.critic.state_dict().items() if "normalizer" not in k}
     estimator = {k: v.clone() for k, v in alg.actor.state_dict().items() if k.startswith("estimator.")}
     lr = alg.learning_rate
+    storage = copy.deepcopy(alg.storage)
     alg.actor_frozen = True
     alg.update()
     assert all(torch.equal(alg.actor.state_dict()[k], v) for k, v in actor.items())
     assert any(not torch.equal(alg.critic.state_dict()[k], v) for k, v in critic.items())
     assert any(not torch.equal(v, estimator[k]) for k, v in alg.actor.state_dict().items() if k in estimator)
     assert alg.learning_rate == lr
+    # the policy head's gradients went through Adam (its moments warmed up for the first real step)
+    head = [p for name, p in alg.actor.named_parameters() if "estimator." not in name]
+    assert all(alg.optimizer.state[p]["exp_avg_sq"].abs().sum() > 0 for p in head)
+    # the first update after the warm-up starts at the adaptive schedule's floor
+    alg.storage = storage
+    seen = []
+    adapt = alg._adapt_learning_rate
+    alg._adapt_learning_rate = lambda kl: (seen.append(alg.learning_rate), adapt(kl))
+    alg.actor_frozen = False
+    alg.update()
+    assert seen[0] == alg.MIN_LEARNING_RATE < lr
+    assert any(not torch.equal(alg.actor.state_dict()[k], v) for k, v in actor.items())
     trainer.close()
 
 

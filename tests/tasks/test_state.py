@@ -32,7 +32,7 @@ def test_kinematics_are_the_snapshot_fields_of_qpos_and_qvel() -> None:
     rows = torch.tensor([4, 1])
     kin = read_kinematics(world, torch.device("cpu"), rows)
     assert {f.name for f in fields(kin)} == {f.name for f in fields(Kinematics)}
-    assert len(fields(Snapshot)) - len(fields(Kinematics)) == 8  # the sensor fields
+    assert len(fields(Snapshot)) - len(fields(Kinematics)) == 9  # the sensor fields
     for f in fields(kin):
         torch.testing.assert_close(getattr(kin, f.name), getattr(full, f.name)[rows], rtol=0, atol=0)
     # update_rows replaces just the fields it is given

@@ -111,3 +111,10 @@ def test_terminations() -> None:
     assert T.ball_too_far(torch.tensor([[3.1, 0, 0], [2.0, 2.0, 0]]), base, 3.0).tolist() == [True, False]
     assert T.ball_too_fast(torch.tensor([[-3.5, 0, 0], [2.9, -2.9, 0]]), 3.0).tolist() == [True, False]
     assert T.timeout(torch.tensor([1999, 2000]), 2000).tolist() == [False, True]
+
+
+def test_ball_body_contact_counts_contacts_larger_than_any_with_the_ground() -> None:
+    body = torch.tensor([[0.0, 3.0], [5.0, 0.0], [4.0, 0.0], [0.5, 0.0]])  # (N, bodies) largest contact
+    ground = torch.tensor([[0.0, 0.0], [5.0, 0.0], [0.0, 0.0], [0.0, 0.0]])  # largest with the terrain
+    # ball on a body; the body on the ground only; the ball on another body; below the threshold
+    assert R.ball_body_contact(body, ground, 1.0).tolist() == [1.0, 0.0, 1.0, 0.0]

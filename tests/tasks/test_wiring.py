@@ -15,6 +15,7 @@ from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.observations import POLICY_TERMS
+from dexdribbler.tasks.terminations import TerminationCfg
 
 YAW = 0.7
 DOCUMENTED_NOISE = {  # the released code's uniform noise per term (docs/task.md), after scaling
@@ -151,6 +152,39 @@ def test_each_cause_ends_the_episode_when_and_only_when_it_should(edit, cause: s
         assert log[f"Episode_Termination/{cause}"] == 1.0
         others = {"illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out"} - {cause}
         assert all(log[f"Episode_Termination/{o}"] == 0.0 for o in others)
+    env.close()
+
+
+def _ball_on_trunk(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+    """The ball resting on the standing robot's trunk (2 mm into its top face)."""
+    b, c, cv = env.world.index.base_qpos.start, env.world.index.ball_qpos.start, env.world.index.ball_qvel.start
+    qpos[0, c : c + 3] = qpos[0, b : b + 3] + torch.tensor([0.0, 0.0, 0.057 + 0.09 - 0.002], dtype=qpos.dtype)
+    qvel[0, cv : cv + 6] = 0.0
+
+
+@pytest.mark.parametrize("ball_contact_ends", [True, False])
+def test_the_ball_touching_the_trunk_ends_the_episode_only_under_the_released_rule(ball_contact_ends: bool) -> None:
+    env = _env(terminations=TerminationCfg(ball_contact_ends=ball_contact_ends))
+    env.step(torch.zeros(2, 12))
+    done, log = _ends(env, _ball_on_trunk)
+    assert done == ball_contact_ends
+    assert env.world.ground_contact_force[0].max().item() == 0.0  # the trunk is not on the floor
+    if not ball_contact_ends:  # the penalty term saw the contact in env 0 only
+        row = env._term_names.index("ball_body_contact")
+        assert env.episode_sums[row, 0].item() == 1.0 and env.episode_sums[row, 1].item() == 0.0
+    # a fall ends it under both rules
+    done, log = _ends(env, _trunk_down)
+    assert done and log["Episode_Termination/illegal_contact"] == 1.0
+    env.close()
+
+
+@pytest.mark.parametrize("is_failure", [True, False])
+def test_a_lost_ball_is_a_failure_or_a_bootstrapped_restart(is_failure: bool) -> None:
+    env = _env(terminations=TerminationCfg(ball_too_far_is_failure=is_failure))
+    env.step(torch.zeros(2, 12))
+    done, log = _ends(env, _ball_at(0.0, -3.2))
+    assert done and log["Episode_Termination/ball_too_far"] == 1.0
+    assert env.extras["time_outs"].tolist() == [not is_failure, False]
     env.close()
 
 

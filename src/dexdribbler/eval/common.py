@@ -187,8 +187,6 @@ def rollout(
     fallen = []
     obs = env.get_observations()
     start = time.perf_counter()
-    idx = env.termination_idx  # a slice, or an index tensor on the env's device
-    idx = idx if isinstance(idx, slice) else idx.to(env.world.device)
     for t in range(steps):
         with torch.inference_mode():
             env.command_w[:] = commands(t)
@@ -203,7 +201,7 @@ def rollout(
         records["ball_pos_w"].append(w.ball_pos_w.cpu().numpy()[:, :2].copy())
         records["ball_vel_w"].append(w.ball_vel_w.cpu().numpy()[:, :2].copy())
         records["base_pos_w"].append(w.base_pos_w.cpu().numpy()[:, :2].copy())
-        fallen.append((w.body_contact_force[:, idx] > 1.0).any(dim=1).cpu().numpy())
+        fallen.append((w.ground_contact_force > 1.0).any(dim=1).cpu().numpy())  # the terrain, not the ball
         if progress and (t + 1) % max(1, steps // 10) == 0:
             rate = (t + 1) / (time.perf_counter() - start)
             eta = (steps - t - 1) / rate

@@ -104,7 +104,6 @@ def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: f
     steps = round(duration_s / env.dt_s)
     per_command = math.ceil(steps / commands_per_run)
     command_slots = slice(env.step_obs_dim - 3, env.step_obs_dim)
-    idx = env.termination_idx
     lin_err, yaw_err, fallen = [], [], []
     obs = env.get_observations()
     for t in range(steps):
@@ -119,7 +118,7 @@ def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: f
         v_yaw = yaw_frame_velocity(w.base_lin_vel_w.float(), torch.atan2(*_heading(w)))
         lin_err.append((v_yaw - env.velocity_command[:, :2]).norm(dim=1).numpy())
         yaw_err.append((w.base_ang_vel_b[:, 2].float() - env.velocity_command[:, 2]).abs().numpy())
-        fallen.append((w.body_contact_force[:, idx] > 1.0).any(dim=1).numpy())
+        fallen.append((w.ground_contact_force > 1.0).any(dim=1).numpy())
     env.close()
     fell = np.logical_or.accumulate(np.array(fallen), axis=0)  # (steps, N): fallen by step t
     scored = ~fell

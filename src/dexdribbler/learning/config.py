@@ -25,6 +25,7 @@ from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.rewards import RewardCfg, RewardScales
+from dexdribbler.tasks.terminations import TerminationCfg
 from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
@@ -185,6 +186,9 @@ class TrainCfg:
             shapes; logged for all; default: the paper's law saturated at 1 m/s).
         rewards: the reward terms' scales and kernels (default: the released DribbleBot values,
             notes section 5, plus ``tracking_lin_vel`` 2; identical for the three presets).
+        terminations: the episode ends (default: the released rules; the options that let the
+            ball touch the body and restart a lost ball as a timeout are measured in
+            docs/experiments/2026-12-15-dribbling-incentives.md).
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
@@ -216,6 +220,7 @@ class TrainCfg:
     kickoff: KickoffCfg = field(default_factory=stage_kickoff)
     guidance: GuidanceCfg = field(default_factory=stage_guidance)
     rewards: RewardCfg = field(default_factory=stage_rewards)
+    terminations: TerminationCfg = field(default_factory=TerminationCfg)
     dr_curriculum_iterations: int = 0
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     model: ModelCfg = field(default_factory=ModelCfg)
@@ -267,10 +272,11 @@ def env_cfg_for(
     kickoff: KickoffCfg | None = None,
     guidance: GuidanceCfg | None = None,
     rewards: RewardCfg | None = None,
+    terminations: TerminationCfg | None = None,
 ) -> DribbleEnvCfg:
     """The dribbling task of one method preset (everything else identical); ``kickoff``,
-    ``guidance`` and ``rewards`` replace the base's episode starts, feedback controller and
-    reward settings (training options)."""
+    ``guidance``, ``rewards`` and ``terminations`` replace the base's episode starts, feedback
+    controller, reward settings and episode ends (training options)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
@@ -282,4 +288,5 @@ def env_cfg_for(
     return dataclasses.replace(
         base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff,
         guidance=guidance or base.guidance, rewards=rewards or base.rewards,
+        terminations=terminations or base.terminations,
     )  # fmt: skip

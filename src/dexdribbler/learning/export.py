@@ -5,8 +5,9 @@ estimator phi, run the actor pi on [history, z_t] and map the mean action to joi
 q* = clip(q_default + s a, q_low, q_high). Outputs: ``joint_targets`` (rad), ``actions`` and
 ``estimate`` (the estimator's targets in physical units: the ball velocity estimate among
 them feeds the deployment Kalman filter). The model's metadata holds what a deployment
-needs: observation layout, history length, joint order, default pose, action scales, PD
-gains, torque limits, control rate and the estimator layout.
+needs: observation layout and scales, history length, joint order, ranges and default pose,
+action scales, PD gains, torque limits, control rate, action lag, gait clock, ball radius
+and the estimator layout (``deploy/policy.py`` reads them).
 """
 
 from __future__ import annotations
@@ -71,6 +72,12 @@ def policy_metadata(env: DribbleEnv, method: str) -> dict[str, str]:
         "control_rate_hz": 1.0 / env.dt_s,
         "action_lag_steps": env.cfg.observations.action_lag_steps,
         "observation_clip": env.cfg.observations.clip,
+        "observation_scale": env.obs_scale.tolist(),
+        "joint_low_rad": env.joint_low.tolist(),
+        "joint_high_rad": env.joint_high.tolist(),
+        "gait": {"frequency_hz": env.cfg.gait.frequency_hz, "duration": env.cfg.gait.duration,
+                 "phase": env.cfg.gait.phase},
+        "ball_radius_m": env.cfg.world.ball.radius_m,
     }
     return {k: json.dumps(v) for k, v in meta.items()}
 

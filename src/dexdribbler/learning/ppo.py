@@ -23,6 +23,11 @@ class EstimatorPPO(PPO):
     """PPO + estimator MSE (see module docstring)."""
 
     actor: EstimatorActor
+    MIN_LEARNING_RATE = 1e-5
+    """Floor of the adaptive schedule (rsl-rl's); also where the first update after a critic
+    warm-up starts."""
+    MAX_LEARNING_RATE = 1e-2
+    """Ceiling of the adaptive schedule (rsl-rl's)."""
 
     def __init__(self, *args: object, estimator_loss_coef: float = 1.0, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
@@ -34,7 +39,14 @@ class EstimatorPPO(PPO):
         has no critic (``TrainCfg.critic_warmup_iterations``), so that the first policy updates
         see advantages from a value function of the transferred policy, not a random one, and
         an estimator already fitted to the new targets. The learning rate is not adapted
-        meanwhile (the KL is 0)."""
+        meanwhile (the KL is 0). The policy head's gradients still pass through the optimiser,
+        whose step is then undone: Adam's moments warm up, so that the first real update steps
+        by Adam's normalised size instead of the lr-sized sign step of an empty Adam state. With
+        the adaptive schedule the first update after the warm-up also starts from its floor
+        (``MIN_LEARNING_RATE``) and the schedule raises it. The walker's first update had a KL
+        of 0.41 at the warm-up's rate, 0.062 with the warmed moments, 0.005 with both
+        (docs/experiments/2026-12-15-dribbling-incentives.md)."""
+        self._was_frozen = False
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -48,9 +60,9 @@ class EstimatorPPO(PPO):
             kl_mean /= self.gpu_world_size
         if self.gpu_global_rank == 0:
             if kl_mean > self.desired_kl * 2.0:
-                self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+                self.learning_rate = max(self.MIN_LEARNING_RATE, self.learning_rate / 1.5)
             elif 0.0 < kl_mean < self.desired_kl / 2.0:
-                self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+                self.learning_rate = min(self.MAX_LEARNING_RATE, self.learning_rate * 1.5)
         if self.is_multi_gpu:
             lr = torch.tensor(self.learning_rate, device=self.device)
             torch.distributed.broadcast(lr, src=0)
@@ -79,8 +91,14 @@ class EstimatorPPO(PPO):
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
         updates = 0
+        if self._was_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
+            self.learning_rate = self.MIN_LEARNING_RATE
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.learning_rate
+        self._was_frozen = self.actor_frozen
         if self.refresh_old_policy:
             self._refresh_old_policy()
+        head = [p for name, p in self.actor.named_parameters() if "estimator." not in name]  # policy MLP, std
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
             if self.normalize_advantage_per_mini_batch:
                 with torch.no_grad():
@@ -106,22 +124,24 @@ class EstimatorPPO(PPO):
             else:
                 value_loss = (batch.returns - values).pow(2).mean()
             estimator_loss, per_group = self.actor.estimator_losses(self.estimator_slices)
-            if self.actor_frozen:  # the policy head keeps its weights; critic and estimator learn
-                loss = self.value_loss_coef * value_loss + self.estimator_loss_coef * estimator_loss
-            else:
-                loss = (
-                    surrogate
-                    + self.value_loss_coef * value_loss
-                    - self.entropy_coef * entropy.mean()
-                    + self.estimator_loss_coef * estimator_loss
-                )
+            loss = (
+                surrogate
+                + self.value_loss_coef * value_loss
+                - self.entropy_coef * entropy.mean()
+                + self.estimator_loss_coef * estimator_loss
+            )
             self.optimizer.zero_grad()
             loss.backward()
             if self.is_multi_gpu:
                 self.reduce_parameters()
             nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
             nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+            kept = [p.detach().clone() for p in head] if self.actor_frozen else None
             self.optimizer.step()
+            if kept is not None:  # the frozen policy head: Adam's moments moved, its weights not
+                with torch.no_grad():
+                    for p, k in zip(head, kept, strict=True):
+                        p.copy_(k)
             updates += 1
             sums["value"] += value_loss.item()
             sums["surrogate"] += surrogate.item()

@@ -98,7 +98,7 @@ def make_env(cfg: TrainCfg, num_envs: int, **options: Any) -> DribbleEnv:
     """The training env of ``cfg``'s task (locomotion, or the dribbling task of its method)."""
     if cfg.task == "locomotion":
         return LocomotionEnv(locomotion_cfg(cfg.terrain), num_envs, **options)
-    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards}
+    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards, "terminations": cfg.terminations}
     return DribbleEnv(env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **extra), num_envs, **options)
 
 

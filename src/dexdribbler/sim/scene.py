@@ -101,6 +101,11 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
         ET.SubElement(sensor, "contact", name=f"{geom}_force", geom1=geom, num="1", data="force", reduce="netforce")
     for body in contact_bodies(robot):
         ET.SubElement(sensor, "contact", name=f"{body}_contact", body1=body, num="1", data="force", reduce="maxforce")
+    # the same for the termination bodies against the terrain only (every terrain geom is the
+    # world body's): a fall, told apart from the ball touching the body
+    for body in robot.termination_bodies:
+        ground = {"body1": body, "body2": "world", "num": "1", "data": "force", "reduce": "maxforce"}
+        ET.SubElement(sensor, "contact", name=f"{body}_ground", **ground)
     for name in robot.joint_names:
         ET.SubElement(sensor, "actuatorfrc", name=f"{name}_torque", actuator=name.removesuffix("_joint"))
     ET.SubElement(sensor, "gyro", name="imu_gyro", site=robot.imu_site)
@@ -139,8 +144,11 @@ class SceneIndex:
     foot_force: slice
     body_contact: slice
     """Contact force (world xyz, N) of each of ``contact_bodies``: 3 values a body."""
+    ground_contact: slice
+    """Contact force (world xyz, N) of each termination body with the terrain (the world
+    body's geoms) only: 3 values a body, in ``RobotSpec.termination_bodies`` order."""
     magnitude_block: slice
-    """``foot_vel``, ``foot_force`` and ``body_contact`` together (adjacent xyz vectors whose
+    """``foot_vel``, ``foot_force``, ``body_contact`` and ``ground_contact`` together (adjacent xyz vectors whose
     magnitudes the task reads in one pass)."""
     contact_body_names: tuple[str, ...]
     termination_contact_idx: np.ndarray
@@ -213,8 +221,10 @@ def index_scene(model: mujoco.MjModel, robot: RobotSpec) -> SceneIndex:
             model,
             [f"{s}_vel" for s in robot.foot_sites]
             + [f"{g}_force" for g in robot.foot_geoms]
-            + [f"{b}_contact" for b in bodies],
+            + [f"{b}_contact" for b in bodies]
+            + [f"{b}_ground" for b in robot.termination_bodies],
         ),
+        ground_contact=_sensor_block(model, [f"{b}_ground" for b in robot.termination_bodies]),
         contact_body_names=bodies,
         termination_contact_idx=np.array([bodies.index(b) for b in robot.termination_bodies]),
         penalty_contact_idx=np.array([bodies.index(b) for b in robot.collision_penalty_bodies]),

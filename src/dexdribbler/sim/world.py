@@ -230,6 +230,12 @@ class World:
         return vector_norms(self.backend.sensordata[:, -1, self.index.body_contact])
 
     @property
+    def ground_contact_force(self) -> torch.Tensor:
+        """(N, termination bodies) the largest contact force of each with the terrain (a fall;
+        the ball touching them is not counted), at the end of the last step."""
+        return vector_norms(self.backend.sensordata[:, -1, self.index.ground_contact])
+
+    @property
     def joint_torque(self) -> torch.Tensor:
         """(N, joints) actuator torque at the end of the last step."""
         return self.backend.sensordata[:, -1, self.index.joint_torque]

@@ -203,6 +203,8 @@ class DribbleEnv(VecEnv):
         )
         s = Snapshot(**fields_now)
         time_out = causes["time_out"]
+        if not cfg.terminations.ball_too_far_is_failure:  # a restart that PPO bootstraps
+            time_out = time_out | causes["ball_too_far"]
         # the last step's buffers become the step before's: swapped, then overwritten
         self.last_last_action, self.last_action = self.last_action, self.last_last_action
         self.last_action.copy_(actions)
@@ -263,10 +265,10 @@ class DribbleEnv(VecEnv):
     def _causes(self, s: Snapshot, unstable: torch.Tensor) -> Tensors:
         """The failure causes of this step (N,) bool each, by name (timeouts are added after)."""
         cfg = self.cfg
+        body_force = s.body_contact_force[:, self.termination_idx]
+        ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force
         return {
-            "illegal_contact": T.illegal_contact(
-                s.body_contact_force[:, self.termination_idx], cfg.terminations.contact_force_n
-            ),
+            "illegal_contact": T.illegal_contact(ending, cfg.terminations.contact_force_n),
             "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
             "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
             "unstable": unstable,
@@ -317,6 +319,9 @@ class DribbleEnv(VecEnv):
             "dribbling_ball_vel_norm": R.dribbling_ball_vel_norm(self.command_w, s.ball_vel_w),
             "dribbling_ball_vel_angle": R.dribbling_ball_vel_angle(self.command_w, s.ball_vel_w),
             "collision": R.collision(s.body_contact_force[:, self.penalty_idx], rc.collision_threshold_n),
+            "ball_body_contact": R.ball_body_contact(
+                s.body_contact_force[:, self.termination_idx], s.ground_contact_force, cfg.terminations.contact_force_n
+            ),
             "orientation": R.orientation(s.projected_gravity_b),
             "lin_vel_z": R.lin_vel_z(s.base_lin_vel_b),
             "torques": R.torques(s.joint_torque),

@@ -43,6 +43,9 @@ class RewardScales:
     action_smoothness_1: float = -0.1
     action_smoothness_2: float = -0.1
     dof_pos_limits: float = -10.0
+    ball_body_contact: float = 0.0
+    """Not in the DribbleBot set (0 in every preset): the penalty that replaces the ball
+    terminations when ``terminations.ball_contact_ends`` is off, see :func:`ball_body_contact`."""
     tracking_lin_vel: float = 0.0
     """Not in the DribbleBot set (0 in every preset): a locomotion aid for short budgets, see
     :func:`tracking_lin_vel`."""
@@ -158,6 +161,14 @@ def tracking_lin_vel(command_w: torch.Tensor, base_lin_vel_w: torch.Tensor, sigm
 def collision(contact_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
     """Number of penalised bodies in contact above the threshold."""
     return (contact_force > threshold_n).float().sum(dim=-1)
+
+
+def ball_body_contact(body_force: torch.Tensor, ground_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
+    """1 where a termination body (trunk, hip, thigh) touches something other than the terrain
+    (in the scene: the ball) above the threshold, else 0. ``body_force``: each body's largest
+    contact force, ``ground_force``: its largest with the terrain (both (N, bodies)): a larger
+    contact than any with the ground is one with another object."""
+    return ((body_force - ground_force) > threshold_n).any(dim=-1).float()
 
 
 def orientation(projected_gravity_b: torch.Tensor) -> torch.Tensor:

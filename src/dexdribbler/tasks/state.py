@@ -48,6 +48,7 @@ class Snapshot(Kinematics):
     reference_pos_b: torch.Tensor  # (N, 3) ball reference body origin, relative to the base
     reference_vel_b: torch.Tensor  # (N, 3)
     body_contact_force: torch.Tensor  # (N, contact bodies) |F| at the end of the step (World.body_contact_force)
+    ground_contact_force: torch.Tensor  # (N, termination bodies) |F| of their contacts with the terrain only
 
     def update_rows(self, ids: torch.Tensor, rows: Kinematics) -> None:
         """Replace the rows ``ids`` of every field that ``rows`` (read for those envs) holds: all
@@ -177,6 +178,7 @@ def snapshot_fields(
         "reference_pos_b": body[:, 4],
         "reference_vel_b": body[:, 5],
         "body_contact_force": magnitudes[:, _vectors_of(idx.body_contact, block)],
+        "ground_contact_force": magnitudes[:, _vectors_of(idx.ground_contact, block)],
     }
 
 

@@ -19,11 +19,21 @@ class TerminationCfg:
 
     Attributes:
         contact_force_n: body, hip or thigh contact above this ends the episode.
+        ball_contact_ends: with True (released code) any such contact ends it, the ball's
+            included; with False only contacts with the terrain do (a fall), and the ball
+            touching those bodies is left to the ``ball_body_contact`` penalty.
+        ball_too_far_is_failure: with True (released code) a ball beyond
+            ``max_ball_distance_m`` ends the episode as a failure; with False the env restarts
+            the episode but reports it among ``time_outs``, so that PPO bootstraps the value
+            there: losing the ball then costs the reward of the steps without it, not every
+            future reward (which a robot standing still beside the ball never risks).
         max_ball_distance_m: horizontal robot-ball distance above this ends it.
         max_ball_speed_mps: a world ball-velocity component above this (either sign) ends it.
     """
 
     contact_force_n: float = 1.0
+    ball_contact_ends: bool = True
+    ball_too_far_is_failure: bool = True
     max_ball_distance_m: float = 3.0
     max_ball_speed_mps: float = 3.0
 

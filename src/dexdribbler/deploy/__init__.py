@@ -1,0 +1,1 @@
+"""Deployment: the real-time runtime (policy, ball observer, safety layer, log) and its robots."""

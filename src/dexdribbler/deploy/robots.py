@@ -1,0 +1,141 @@
+"""Robots behind the runtime's one interface: state in, joint targets with PD gains out,
+camera frames as they arrive.
+
+``SimRobot`` is the simulated Go1 and ball (one MuJoCo world, no domain randomisation), stepped
+in lock-step with the runtime: each ``send`` advances it by one control period. Its cameras
+give the ball's exact box in each fisheye image at the camera's frame rate (the projection of
+the ball's silhouette through the lens model, ``perception/camera.py``), without rendering;
+a robot whose frames are images runs them through a detector before they reach the runtime.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from dexdribbler.deploy.policy import RobotState
+from dexdribbler.perception.dataset import CAMERAS
+from dexdribbler.perception.observer import Detection, MountedCamera
+from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.sim.world import World, WorldCfg
+
+
+@dataclass
+class CameraFrame:
+    """One camera frame's ball: ``camera`` 0 (front) or 1 (down), its time stamp and the box
+    (None: no ball in the image)."""
+
+    camera: int
+    time_s: float
+    detection: Detection | None
+
+
+class Robot(Protocol):
+    """What the runtime needs of a robot."""
+
+    joint_names: tuple[str, ...]
+    control_rate_hz: float
+
+    def read_state(self) -> RobotState: ...
+
+    def send(self, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None: ...
+
+    def frames(self) -> list[CameraFrame]: ...
+
+    def close(self) -> None: ...
+
+
+def silhouette_box(
+    mount: MountedCamera, center_b: np.ndarray, radius_m: float, samples: int = 256
+) -> np.ndarray | None:
+    """The box (x_min, y_min, x_max, y_max) of a ball at ``center_b`` (body frame) in the image,
+    from points on its silhouette as seen from the camera; None if no part of it is imaged."""
+    center_c = mount.rot_bc.T @ (center_b - mount.pos_bc)
+    distance = float(np.linalg.norm(center_c))
+    if distance <= radius_m:
+        return None
+    axis = center_c / distance
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    # the silhouette: the circle of tangent points, at angle asin(r / d) from the centre ray
+    half = np.arcsin(radius_m / distance)
+    phi = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
+    rays = np.cos(half) * axis + np.sin(half) * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v)
+    pixels, visible = mount.camera.project(rays * distance * np.cos(half))
+    if not visible.any():
+        return None
+    p = pixels[visible]
+    return np.array([p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()])
+
+
+class SimRobot:
+    """The simulated Go1 with a ball (see module docstring)."""
+
+    def __init__(
+        self, seed: int = 0, ball_ahead_m: float = 0.4, camera_rate_hz: float = 30.0, terrain: str = "flat"
+    ) -> None:
+        from dexdribbler.sim.terrains import TerrainCfg
+
+        cfg = WorldCfg(
+            terrain=TerrainCfg(name=terrain), randomization=DomainRandCfg(enabled=False), init_yaw_range_rad=0.0
+        )
+        self.world = World(cfg, 1, seed=seed, threads=1)
+        self.joint_names = self.world.robot.joint_names
+        self.control_rate_hz = 1.0 / self.world.control_dt_s
+        self.radius_m = cfg.ball.radius_m
+        self.mounts = tuple(MountedCamera.from_robot(self.world.robot, name) for name in CAMERAS)
+        self.camera_period_s = 1.0 / camera_rate_hz
+        self.next_frame_s = np.zeros(len(CAMERAS))
+        self._gains = (self.world.robot.kp_nm_per_rad, self.world.robot.kd_nms_per_rad)
+        self.world.place_ball_ahead(np.zeros(1, dtype=np.int64), ball_ahead_m)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.world.sim_time_s[0])
+
+    def read_state(self) -> RobotState:
+        w = self.world
+        qvel_gyro = w.base_ang_vel_b[0].numpy().astype(np.float64)
+        return RobotState(
+            time_s=self.time_s, joint_pos_rad=w.joint_pos[0].numpy().astype(np.float64),
+            joint_vel_radps=w.joint_vel[0].numpy().astype(np.float64),
+            quat_wxyz=w.base_quat_w[0].numpy().astype(np.float64), gyro_radps=qvel_gyro,
+        )  # fmt: skip
+
+    def send(self, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        kp, kd = np.broadcast_to(kp, targets_rad.shape), np.broadcast_to(kd, targets_rad.shape)
+        if not (np.array_equal(kp, self._gains[0]) and np.array_equal(kd, self._gains[1])):
+            ids = torch.zeros(1, dtype=torch.long)
+            self.world.backend.set_model_fields(ids, [
+                ("actuator_gainprm", (slice(None), 0), kp[None].copy()),
+                ("actuator_biasprm", (slice(None), 1), -kp[None].copy()),
+                ("actuator_biasprm", (slice(None), 2), -kd[None].copy()),
+            ])  # fmt: skip
+            self._gains = (kp.copy(), kd.copy())
+        self.world.step(torch.as_tensor(targets_rad, dtype=torch.float64)[None])
+
+    def ball_pos_b(self) -> np.ndarray:
+        """The ball's true position in the body frame (for logs and tests; not an input)."""
+        from dexdribbler.deploy.policy import rotate_inverse
+
+        w = self.world
+        offset = (w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
+        return rotate_inverse(w.base_quat_w[0].numpy().astype(np.float64), offset)
+
+    def frames(self) -> list[CameraFrame]:
+        now, out = self.time_s, []
+        center_b = self.ball_pos_b()
+        for k, mount in enumerate(self.mounts):
+            if now + 1e-9 >= self.next_frame_s[k]:
+                self.next_frame_s[k] = now + self.camera_period_s
+                box = silhouette_box(mount, center_b, self.radius_m)
+                out.append(CameraFrame(k, now, None if box is None else Detection(box, 1.0)))
+        return out
+
+    def close(self) -> None:
+        self.world.close()
