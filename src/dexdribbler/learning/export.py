@@ -75,8 +75,11 @@ def policy_metadata(env: DribbleEnv, method: str) -> dict[str, str]:
         "observation_scale": env.obs_scale.tolist(),
         "joint_low_rad": env.joint_low.tolist(),
         "joint_high_rad": env.joint_high.tolist(),
-        "gait": {"frequency_hz": env.cfg.gait.frequency_hz, "duration": env.cfg.gait.duration,
-                 "phase": env.cfg.gait.phase},
+        "gait": {
+            "frequency_hz": env.cfg.gait.frequency_hz,
+            "duration": env.cfg.gait.duration,
+            "phase": env.cfg.gait.phase,
+        },
         "ball_radius_m": env.cfg.world.ball.radius_m,
     }
     return {k: json.dumps(v) for k, v in meta.items()}
