@@ -154,3 +154,24 @@ def test_a_warm_start_from_a_policy_file_warms_the_critic_up_first(tmp_path: Pat
     assert with_critic.critic_warmup == 0  # a checkpoint's critic carries over: no warm-up
     trainer.close()
     with_critic.close()
+
+
+def test_the_new_input_columns_move_by_their_factor(rollout) -> None:
+    """One Adam step (one epoch, one mini-batch): the warm start's new first-layer columns move
+    ``new_input_lr_factor`` times as far as with factor 1, every other weight the same."""
+    trainer, storage, weights = rollout
+    alg = trainer.alg
+    alg.num_learning_epochs, alg.num_mini_batches, alg.desired_kl = 1, 1, None
+    columns = torch.tensor([3, 7, 11])
+    moved = {}
+    for factor in (1.0, 10.0):
+        _restore(alg, storage, weights)
+        alg.new_input_columns, alg.new_input_lr_factor = columns, factor
+        start = alg.actor.mlp[0].weight.detach().clone()
+        alg.update()
+        moved[factor] = alg.actor.mlp[0].weight.detach() - start
+    torch.testing.assert_close(moved[10.0][:, columns], 10.0 * moved[1.0][:, columns])
+    others = torch.ones(moved[1.0].shape[1], dtype=torch.bool)
+    others[columns] = False
+    torch.testing.assert_close(moved[10.0][:, others], moved[1.0][:, others])
+    assert moved[1.0][:, columns].abs().sum() > 0

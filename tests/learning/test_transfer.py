@@ -71,6 +71,11 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
     with torch.inference_mode():
         moved = (new_actor(TensorDict({"policy": other.reshape(5, -1)}, batch_size=[5])) - new_actor(new_obs)).abs()
     assert moved.max() > 1e-3
+    # the new first-layer columns the run knows: every ball-position column and every new target of z
+    cols = new.alg.new_input_columns
+    weight = new_actor.mlp[0].weight
+    assert (weight[:, cols] == 0).all() and (weight.abs().sum(dim=0) == 0).sum() == len(cols)
+    assert len(cols) == 3 * steps + (weight.shape[1] - steps * new.env.step_obs_dim - 7)
     assert state["iteration"] == 2
     new.close()
     old.close()

@@ -174,6 +174,9 @@ class TrainCfg:
         critic_warmup_iterations: with ``init`` from a source without a critic (a shipped
             policy file), the first this many iterations update only the critic; the actor and
             estimator act as transferred (``EstimatorPPO.actor_frozen``).
+        new_input_lr_factor: with ``init``, the actor's first-layer weights of the inputs the
+            source did not have (the ball terms, the new estimator targets; they start at zero)
+            move this many times as far per update as the rest (``EstimatorPPO``).
         overwrite: empty a run folder that already holds a run before training into it (without
             it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
@@ -212,6 +215,7 @@ class TrainCfg:
     resume: str | None = None
     init: str | None = "auto"
     critic_warmup_iterations: int = 20
+    new_input_lr_factor: float = 1.0
     overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None
@@ -236,6 +240,8 @@ class TrainCfg:
         for name in ("num_envs", "iterations", "save_interval", "keep_last"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if not self.new_input_lr_factor > 0:
+            raise ValueError(f"--new-input-lr-factor must be > 0, got {self.new_input_lr_factor}")
         if self.critic_warmup_iterations < 0:
             raise ValueError(f"--critic-warmup-iterations must be >= 0, got {self.critic_warmup_iterations}")
         if self.dr_curriculum_iterations < 0:

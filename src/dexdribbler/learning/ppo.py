@@ -46,7 +46,14 @@ class EstimatorPPO(PPO):
         (``MIN_LEARNING_RATE``) and the schedule raises it. The walker's first update had a KL
         of 0.41 at the warm-up's rate, 0.062 with the warmed moments, 0.005 with both
         (docs/experiments/2026-12-15-dribbling-incentives.md)."""
-        self._was_frozen = False
+        self.previous_update_frozen = False
+        """Whether the last update ran with ``actor_frozen`` (the runner restores it on resume)."""
+        self.new_input_columns: torch.Tensor | None = None
+        """Columns of the actor's first layer that a warm start added at zero weight (inputs the
+        source policy did not have: the ball terms, the new estimator targets)."""
+        self.new_input_lr_factor = 1.0
+        """Those columns move this many times as far as Adam's step per update (a larger
+        learning rate for the new inputs only; ``TrainCfg.new_input_lr_factor``)."""
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -91,11 +98,11 @@ class EstimatorPPO(PPO):
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
         updates = 0
-        if self._was_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
+        if self.previous_update_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
             self.learning_rate = self.MIN_LEARNING_RATE
             for group in self.optimizer.param_groups:
                 group["lr"] = self.learning_rate
-        self._was_frozen = self.actor_frozen
+        self.previous_update_frozen = self.actor_frozen
         if self.refresh_old_policy:
             self._refresh_old_policy()
         head = [p for name, p in self.actor.named_parameters() if "estimator." not in name]  # policy MLP, std
@@ -137,7 +144,14 @@ class EstimatorPPO(PPO):
             nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
             nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
             kept = [p.detach().clone() for p in head] if self.actor_frozen else None
+            boost = self.new_input_columns is not None and self.new_input_lr_factor != 1.0 and kept is None
+            first = self.actor.mlp[0].weight
+            before = first.detach()[:, self.new_input_columns].clone() if boost else None
             self.optimizer.step()
+            if before is not None:
+                with torch.no_grad():
+                    moved = first[:, self.new_input_columns] - before
+                    first[:, self.new_input_columns] = before + self.new_input_lr_factor * moved
             if kept is not None:  # the frozen policy head: Adam's moments moved, its weights not
                 with torch.no_grad():
                     for p, k in zip(head, kept, strict=True):

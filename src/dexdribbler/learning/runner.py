@@ -166,6 +166,7 @@ class Trainer:
         """Finished episodes and the env's log of the current iteration (kept in checkpoints)."""
         self.critic_warmup = 0
         """Iterations at the start that update only the critic (a warm start without a critic)."""
+        self.alg.new_input_lr_factor = cfg.new_input_lr_factor
         if cfg.init_source and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init_source)
             self.critic_warmup = 0 if report["critic"] else cfg.critic_warmup_iterations
@@ -200,6 +201,7 @@ class Trainer:
             "rows": self.rows,
             "episode_stats": self.stats.state_dict(),
             "critic_warmup": self.critic_warmup,
+            "new_input_columns": None if self.alg.new_input_columns is None else self.alg.new_input_columns.tolist(),
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy_global": np.random.get_state(),
@@ -230,6 +232,9 @@ class Trainer:
         if "episode_stats" in state:  # checkpoints before it was kept start without them
             self.stats.load_state_dict(state["episode_stats"])
         self.critic_warmup = int(state.get("critic_warmup", 0))  # the run's own, not the command line's
+        self.alg.previous_update_frozen = 0 < self.iteration <= self.critic_warmup
+        if state.get("new_input_columns") is not None:
+            self.alg.new_input_columns = torch.tensor(state["new_input_columns"], dtype=torch.long)
         rng = state["rng"]
         torch.set_rng_state(rng["torch"])
         np.random.set_state(rng["numpy_global"])

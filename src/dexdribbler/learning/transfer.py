@@ -78,9 +78,12 @@ def _copy_normalizer(new: dict[str, torch.Tensor], old: dict[str, torch.Tensor],
     new[prefix + "count"] = old[prefix + "count"].clone()
 
 
-def transfer_actor(actor: nn.Module, old_state: dict[str, torch.Tensor], new_layout: dict, old_layout: dict) -> None:
+def transfer_actor(
+    actor: nn.Module, old_state: dict[str, torch.Tensor], new_layout: dict, old_layout: dict
+) -> list[int]:
     """Initialise ``actor`` (an ``EstimatorActor``) from another task's actor state (see module
-    docstring). Layouts: ``observation_layout()`` of the new env and the one saved with P."""
+    docstring). Layouts: ``observation_layout()`` of the new env and the one saved with P.
+    Returns the columns of the actor's first layer that start at zero weight (new inputs)."""
     state = {k: v.clone() for k, v in actor.state_dict().items()}
     steps = actor.obs_dim // actor.step_obs_dim
     old_step = old_state["obs_normalizer._mean"].shape[-1] // steps
@@ -108,6 +111,8 @@ def transfer_actor(actor: nn.Module, old_state: dict[str, torch.Tensor], new_lay
     for key in ("mlp.0.bias", "estimator.0.bias"):
         state[key] = old_state[key].clone()
     actor.load_state_dict(state)
+    carried = {n for n, _ in latent}
+    return [c for c in range(state["mlp.0.weight"].shape[1]) if c not in carried]
 
 
 def transfer_critic(
@@ -131,8 +136,9 @@ def warm_start(alg: Any, env: Any, source: str) -> dict[str, Any]:
 
     state = load_checkpoint(source)
     layout = env.observation_layout()
-    transfer_actor(alg.actor, state["actor"], layout, state["layout"])
-    report = {"actor": True, "critic": False}
+    new_columns = transfer_actor(alg.actor, state["actor"], layout, state["layout"])
+    alg.new_input_columns = torch.tensor(new_columns, dtype=torch.long)
+    report = {"actor": True, "critic": False, "new_input_columns": len(new_columns)}
     if "critic" in state:
         transfer_critic(alg.critic, state["critic"], layout["critic"], state["layout"]["critic"])
         report["critic"] = True
