@@ -135,6 +135,20 @@ FAULTS = (
     Fault("checkpoint_unsafe_load", L + "checkpoint.py",
           'state = torch.load(path, map_location="cpu", weights_only=True)',
           'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/learning/test_policy_file.py",)),
+    # deployment
+    Fault("deploy_command_in_world_frame", "src/dexdribbler/deploy/policy.py",
+          "command_yaw = np.array([c * command_w[0] + s * command_w[1], -s * command_w[0] + c * command_w[1]])",
+          "command_yaw = np.array([command_w[0], command_w[1]])", ("tests/deploy/test_deploy.py",)),
+    Fault("deploy_no_rate_limit", "src/dexdribbler/deploy/safety.py",
+          "out = np.clip(out, self.last - step, self.last + step)", "pass", ("tests/deploy/test_deploy.py",)),
+    Fault("deploy_tilt_unchecked", "src/dexdribbler/deploy/safety.py",
+          "elif tilt_rad(quat_wxyz) > cfg.max_tilt_rad:", "elif False:", ("tests/deploy/test_deploy.py",)),
+    # dribbling-stage training options
+    Fault("ball_contact_rule_ignored", T + "env.py",
+          "ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force",
+          "ending = body_force", ("tests/tasks/test_wiring.py",)),
+    Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
+          "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
 )  # fmt: skip
 
 
