@@ -16,6 +16,7 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
     (tmp / "junk.png").write_bytes(b"not an image")
     (tmp / "data").mkdir()
     (tmp / "data" / "boxes.json").write_text("{not json")
+    (tmp / "bad.csv").write_text("0,1,0\n1,x,0\n")
     return [
         (["train", "--ppo.num-mini-batches", "0"], "--ppo.num-mini-batches must be >= 1, got 0"),
         (["train", "--rewards.ball-vel-sigma", "0"], "--rewards.ball-vel-sigma must be > 0"),
@@ -28,6 +29,10 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
         (["perception", "train", "--data", str(tmp / "data"), "--out", str(tmp / "det")], "is not a dataset index"),
         (["train", "--log-dir", str(tmp / "junk.png")], "cannot write there (Not a directory)"),
         (["eval", "stop", "--out", str(tmp / "junk.png" / "r")], "--out"),
+        (["deploy", "--robot", "go2"], "--robot must be sim"),
+        (["deploy", "--policy", str(tmp / "junk.onnx"), "--log", str(tmp / "d" / "log.npz")], "is not an ONNX graph"),
+        (["deploy", "--command-file", str(tmp / "bad.csv")], "line 2 ['1', 'x', '0'] is not t_s,vx_mps,vy_mps"),
+        (["deploy", "replay", str(tmp / "missing.npz")], "does not exist"),
     ]
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import tyro
 
 from dexdribbler.utils.atomic import atomic_path
 
@@ -86,12 +87,12 @@ class ReplayCfg:
     """``dexdribbler deploy replay``.
 
     Attributes:
-        log: a log written by ``dexdribbler deploy``.
+        log: a log written by ``dexdribbler deploy`` (positional: ``deploy replay LOG``).
         policy: the ONNX policy to replay with (default: the one the run exported, next to the log).
         out: where to write the plot.
     """
 
-    log: str
+    log: tyro.conf.Positional[str]
     policy: str | None = None
     out: str = "deploy_replay.png"
 
