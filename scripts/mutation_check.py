@@ -143,6 +143,9 @@ FAULTS = (
           "out = np.clip(out, self.last - step, self.last + step)", "pass", ("tests/deploy/test_deploy.py",)),
     Fault("deploy_tilt_unchecked", "src/dexdribbler/deploy/safety.py",
           "elif tilt_rad(quat_wxyz) > cfg.max_tilt_rad:", "elif False:", ("tests/deploy/test_deploy.py",)),
+    Fault("detector_unsafe_load", P + "detector.py",
+          'state = torch.load(path, map_location="cpu", weights_only=True)',
+          'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/perception/test_detector.py",)),
     # dribbling-stage training options
     Fault("ball_contact_rule_ignored", T + "env.py",
           "ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force",

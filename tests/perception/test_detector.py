@@ -104,3 +104,27 @@ def test_flip_test_is_mirror_consistent_and_keeps_a_symmetric_box() -> None:
     found, score = decode(infer(exact, image, flip=True), k=1)[0][0]  # type: ignore[arg-type]
     np.testing.assert_allclose(found, box, atol=1e-2)
     assert score > 0.99
+
+
+class _Payload:
+    marker = ""
+
+    def __reduce__(self):  # runs at unpickling
+        from pathlib import Path
+
+        return (Path.touch, (Path(_Payload.marker),))
+
+
+def test_a_detector_file_with_a_pickle_payload_is_refused_without_running_it(tmp_path) -> None:
+    import pickle
+
+    import pytest
+    import torch
+
+    from dexdribbler.perception.detector import FORMAT, BallDetector
+
+    _Payload.marker = str(tmp_path / "ran")
+    torch.save({"format": FORMAT, "payload": _Payload()}, tmp_path / "evil.pt", pickle_protocol=pickle.HIGHEST_PROTOCOL)
+    with pytest.raises(ValueError, match="not a dexdribbler detector checkpoint"):
+        BallDetector.load(str(tmp_path / "evil.pt"))
+    assert not (tmp_path / "ran").exists()

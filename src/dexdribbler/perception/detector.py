@@ -214,7 +214,7 @@ class BallDetector:
     @staticmethod
     def load(path: str, min_score: float = 0.3, flip_test: bool = FLIP_TEST) -> BallDetector:
         try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
+            state = torch.load(path, map_location="cpu", weights_only=True)  # plain data: no code runs
         except Exception as exc:  # unreadable or not a torch file: one clear error
             raise ValueError(f"{path!r} is not a dexdribbler detector checkpoint ({exc})") from exc
         if not isinstance(state, dict) or state.get("format") != FORMAT:

@@ -281,7 +281,7 @@ def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, ob
         "val_per_camera": per_camera,
         "test": test,
         "test_flip_test": test_flip,
-        "best_epoch": int(torch.load(out / "detector.pt", weights_only=False)["epoch"]),
+        "best_epoch": int(torch.load(out / "detector.pt", weights_only=True)["epoch"]),
         "val_images": len(val_images),
         "val_images_with_ball": sum(b is not None for b in val_boxes),
         "train_images": len(train_images),
