@@ -61,8 +61,8 @@ FAULTS = (
     # PPO and the estimator
     Fault("surrogate_sign", L + "ppo.py", "-advantages * ratio, -advantages * ratio.clamp(",
           "advantages * ratio, advantages * ratio.clamp(", ("tests/learning/test_ppo_wiring.py",)),
-    Fault("estimator_loss_dropped", L + "ppo.py", "\n                    + self.estimator_loss_coef * estimator_loss",
-          "\n                    + 0.0 * estimator_loss", ("tests/learning/test_ppo_wiring.py",)),
+    Fault("estimator_loss_dropped", L + "ppo.py", "\n                + self.estimator_loss_coef * estimator_loss",
+          "\n                + 0.0 * estimator_loss", ("tests/learning/test_ppo_wiring.py",)),
     Fault("value_clip_dropped", L + "ppo.py",
           "value_loss = torch.max((values - batch.returns).pow(2), (clipped - batch.returns).pow(2)).mean()",
           "value_loss = (values - batch.returns).pow(2).mean()", ("tests/learning/test_ppo_wiring.py",)),
