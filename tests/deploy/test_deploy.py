@@ -134,6 +134,11 @@ def test_a_sim_run_soft_starts_logs_every_step_and_replays_exactly(onnx_policy: 
     assert (np.diff(a["targets_sent_rad"], axis=0).__abs__() <= 20.0 * 0.02 + 1e-9).all()  # rate limit
     result = replay(ReplayCfg(log=str(log), policy=str(onnx_policy), out=str(tmp_path / "replay.png")))
     assert result["max_action_difference"] < 1e-6 and (tmp_path / "replay.png").stat().st_size > 0
+    # the log is never overwritten silently
+    before = log.read_bytes()
+    with pytest.raises(DeployError, match="exists"):
+        run(cfg)
+    assert log.read_bytes() == before
 
 
 def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path: Path) -> None:

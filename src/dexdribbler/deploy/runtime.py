@@ -83,7 +83,9 @@ class DeployCfg:
         ball_ahead_m: (sim) the ball's start, this far ahead of the robot.
         camera_rate_hz: (sim) frame rate of each camera.
         realtime: pace the loop at the control rate (otherwise as fast as it computes).
-        log: where to write the step log (``.npz``).
+        log: where to write the step log (``.npz``); an existing file is refused unless
+            ``--overwrite``.
+        overwrite: replace an existing log.
         seed: (sim) world seed.
         safety: limits of the safety layer.
     """
@@ -98,6 +100,7 @@ class DeployCfg:
     camera_rate_hz: float = 30.0
     realtime: bool = False
     log: str = "deploy_log.npz"
+    overwrite: bool = False
     seed: int = 0
     safety: SafetyCfg = field(default_factory=SafetyCfg)
 
@@ -231,6 +234,8 @@ def run(cfg: DeployCfg) -> dict[str, float]:
 
     schedule = cfg.schedule()  # a bad command file fails before anything moves
     log_path = Path(cfg.log)
+    if log_path.exists() and not cfg.overwrite:
+        raise DeployError(f"--log {cfg.log} exists; choose another path or pass --overwrite")
     log_path.parent.mkdir(parents=True, exist_ok=True)
     policy = OnnxPolicy(resolve_onnx(cfg.policy, log_path.parent))
     robot = SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz)
