@@ -137,8 +137,8 @@ FAULTS = (
           'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/learning/test_policy_file.py",)),
     # deployment
     Fault("deploy_command_in_world_frame", "src/dexdribbler/deploy/policy.py",
-          "command_yaw = np.array([c * command_w[0] + s * command_w[1], -s * command_w[0] + c * command_w[1]])",
-          "command_yaw = np.array([command_w[0], command_w[1]])", ("tests/deploy/test_deploy.py",)),
+          "command_yaw = rotate_yaw_inverse(yaw[None], ", "command_yaw = rotate_yaw_inverse(0 * yaw[None], ",
+          ("tests/deploy/test_deploy.py",)),
     Fault("deploy_no_rate_limit", "src/dexdribbler/deploy/safety.py",
           "out = np.clip(out, self.last - step, self.last + step)", "pass", ("tests/deploy/test_deploy.py",)),
     Fault("deploy_tilt_unchecked", "src/dexdribbler/deploy/safety.py",

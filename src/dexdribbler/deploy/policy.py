@@ -15,11 +15,15 @@ last ``history_length`` steps, oldest first.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
+
+from dexdribbler.sim.world import quat_rotate_inverse, yaw_from_quat
+from dexdribbler.tasks.gait import GaitCfg, clock_inputs, foot_indices
+from dexdribbler.tasks.state import rotate_yaw_inverse
 
 FORMAT = "dexdribbler-policy-1"
 REQUIRED = (
@@ -106,20 +110,10 @@ class RobotState:
     quat_wxyz: np.ndarray
     gyro_radps: np.ndarray
 
-    def finite(self) -> bool:
-        return all(np.isfinite(v).all() for v in (self.joint_pos_rad, self.joint_vel_radps, self.quat_wxyz,
-                                                  self.gyro_radps)) and math.isfinite(self.time_s)  # fmt: skip
-
 
 def rotate_inverse(quat_wxyz: np.ndarray, vec_w: np.ndarray) -> np.ndarray:
-    """R(q)^T v: a world vector in the body frame."""
-    w, xyz = quat_wxyz[0], quat_wxyz[1:]
-    return vec_w * (2.0 * w * w - 1.0) - np.cross(xyz, vec_w) * w * 2.0 + xyz * np.dot(xyz, vec_w) * 2.0
-
-
-def yaw_of(quat_wxyz: np.ndarray) -> float:
-    w, x, y, z = quat_wxyz
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """R(q)^T v: a world vector in the body frame (``sim/world.quat_rotate_inverse``)."""
+    return quat_rotate_inverse(torch.from_numpy(quat_wxyz), torch.from_numpy(vec_w)).numpy()
 
 
 def projected_gravity(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -131,29 +125,26 @@ class ObservationBuilder:
 
     def __init__(self, meta: PolicyMeta) -> None:
         self.meta = meta
+        self.gait = GaitCfg(frequency_hz=meta.gait_frequency_hz, duration=meta.gait_duration, phase=meta.gait_phase)
         self.gait_index = 0.0
         self.history = np.zeros((meta.history_length, meta.step_dim), dtype=np.float32)
         self.started = False
 
     def clock(self) -> np.ndarray:
-        m = self.meta
-        idx = np.remainder(self.gait_index + np.array([0.0, m.gait_phase, m.gait_phase, 0.0]), 1.0)
-        stance = idx < m.gait_duration
-        feet = np.where(
-            stance, idx * (0.5 / m.gait_duration), 0.5 + (idx - m.gait_duration) * (0.5 / (1 - m.gait_duration))
-        )
-        return np.sin(2.0 * math.pi * feet)
+        """sin(2 pi f_i) of the four feet at the current gait index (``tasks/gait.py``)."""
+        index = torch.tensor([self.gait_index], dtype=torch.float64)
+        return clock_inputs(foot_indices(index, self.gait))[0].numpy()
 
     def step_observation(
         self, state: RobotState, last_action: np.ndarray, ball_pos_b: np.ndarray, command_w: np.ndarray
     ) -> np.ndarray:
         m = self.meta
-        yaw = yaw_of(state.quat_wxyz)
-        c, s = math.cos(yaw), math.sin(yaw)
-        command_yaw = np.array([c * command_w[0] + s * command_w[1], -s * command_w[0] + c * command_w[1]])
+        quat = torch.from_numpy(state.quat_wxyz)
+        yaw = yaw_from_quat(quat)
+        command_yaw = rotate_yaw_inverse(yaw[None], torch.from_numpy(np.asarray(command_w, dtype=np.float64))[None])
         raw = np.concatenate([
             projected_gravity(state.quat_wxyz), state.joint_pos_rad - m.default_joint_pos_rad, state.joint_vel_radps,
-            last_action, self.clock(), [yaw], [ball_pos_b[0], ball_pos_b[1], 0.0], command_yaw,
+            last_action, self.clock(), [float(yaw)], [ball_pos_b[0], ball_pos_b[1], 0.0], command_yaw[0].numpy(),
         ])  # fmt: skip
         return np.clip(raw * m.observation_scale, -m.observation_clip, m.observation_clip).astype(np.float32)
 

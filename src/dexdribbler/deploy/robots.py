@@ -20,7 +20,7 @@ from dexdribbler.deploy.policy import RobotState
 from dexdribbler.perception.dataset import CAMERAS
 from dexdribbler.perception.observer import Detection, MountedCamera
 from dexdribbler.sim.randomization import DomainRandCfg
-from dexdribbler.sim.world import World, WorldCfg
+from dexdribbler.sim.world import World, WorldCfg, quat_rotate_inverse
 
 
 @dataclass
@@ -121,11 +121,8 @@ class SimRobot:
 
     def ball_pos_b(self) -> np.ndarray:
         """The ball's true position in the body frame (for logs and tests; not an input)."""
-        from dexdribbler.deploy.policy import rotate_inverse
-
         w = self.world
-        offset = (w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
-        return rotate_inverse(w.base_quat_w[0].numpy().astype(np.float64), offset)
+        return quat_rotate_inverse(w.base_quat_w[0], w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
 
     def frames(self) -> list[CameraFrame]:
         now, out = self.time_s, []

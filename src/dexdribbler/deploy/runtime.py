@@ -244,12 +244,13 @@ def run(cfg: DeployCfg) -> dict[str, float]:
     stop = {"signal": 0}
     previous = signal.signal(signal.SIGINT, lambda signum, _f: stop.update(signal=signum))
     steps = round((cfg.seconds + cfg.safety.soft_start_s) / runtime.dt_s)
-    start, t_policy, stopped_at = time.monotonic(), None, None
+    start, policy_steps, stopped_at = time.monotonic(), 0, None
     try:
         for k in range(steps):
             now = robot.time_s
-            t_policy = None if not runtime.soft_start.done else (0.0 if t_policy is None else t_policy + runtime.dt_s)
-            command = command_at(schedule, t_policy or 0.0) if t_policy is not None else np.zeros(2)
+            # the script's clock starts when the policy takes over; zero command during the soft start
+            command = command_at(schedule, policy_steps * runtime.dt_s) if runtime.soft_start.done else np.zeros(2)
+            policy_steps += runtime.soft_start.done
             if stop["signal"]:
                 runtime.watchdog.reason = runtime.watchdog.reason or "Ctrl-C"
             mode = runtime.step(now, command, log, truth_b=robot.ball_pos_b())
