@@ -29,6 +29,8 @@ class Command:
 
 
 def _commands() -> dict[tuple[str, ...], Command]:
+    from dexdribbler.bench.deploy import BenchDeployCfg
+    from dexdribbler.bench.deploy import main as bench_deploy
     from dexdribbler.bench.sim import BenchSimCfg
     from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.bench.train import BenchTrainCfg
@@ -64,6 +66,7 @@ def _commands() -> dict[tuple[str, ...], Command]:
         ("export",): Command(ExportCfg, export, "checkpoint -> one ONNX graph (history -> joint targets) + metadata"),
         ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
         ("bench", "train"): Command(BenchTrainCfg, bench_train, "end-to-end training throughput with its breakdown"),
+        ("bench", "deploy"): Command(BenchDeployCfg, bench_deploy, "deployment loop and detector timing per step"),
         ("eval", "ate"): Command(ev.EvalAteCfg, ev.eval_ate, "ball-velocity tracking error per terrain"),
         ("eval", "circle"): Command(ev.EvalCircleCfg, ev.eval_circle, "5 m circle in velocity space, C_D 0.2 and 0"),
         ("eval", "stop"): Command(ev.EvalStopCfg, ev.eval_stop, "dribble forward 5 s, then stop the ball"),

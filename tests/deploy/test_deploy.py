@@ -86,7 +86,6 @@ LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
         (1.0, 0.95, 0.9, LEVEL, (np.zeros(3),), None),
         (1.0, 0.8, 0.9, LEVEL, (np.zeros(3),), "robot state"),
         (1.0, 0.95, 0.2, LEVEL, (np.zeros(3),), "camera frame"),
-        (1.0, 0.95, None, LEVEL, (np.zeros(3),), "camera frame never"),
         (1.0, 0.95, 0.9, np.array([math.cos(0.6), math.sin(0.6), 0.0, 0.0]), (np.zeros(3),), "tilt"),
         (1.0, 0.95, 0.9, LEVEL, (np.array([0.0, np.nan]),), "NaN"),
     ],
@@ -99,6 +98,14 @@ def test_the_watchdog_stops_on_each_fault(now, state_t, frame_t, quat, values, r
     else:
         assert got is not None and reason in got
         assert dog.check(now, now, now, LEVEL) == got  # it stays tripped
+
+
+def test_the_watchdog_waits_for_the_first_camera_frame_only_as_long_as_the_timeout() -> None:
+    dog = Watchdog(SafetyCfg(state_timeout_s=0.1, camera_timeout_s=0.5))
+    assert dog.check(2.0, 2.0, None, LEVEL) is None  # the first step: no frame yet
+    assert dog.check(2.45, 2.45, None, LEVEL) is None
+    got = dog.check(2.55, 2.55, None, LEVEL)
+    assert got is not None and "camera frame never" in got
 
 
 def test_a_lost_ball_gets_the_prediction_then_a_stand_command() -> None:
@@ -120,8 +127,8 @@ def onnx_policy(tmp_path_factory) -> Path:
 
 def test_a_sim_run_soft_starts_logs_every_step_and_replays_exactly(onnx_policy: Path, tmp_path: Path) -> None:
     log = tmp_path / "log.npz"
-    cfg = DeployCfg(policy=str(onnx_policy), seconds=1.0, script="dribble-and-stop", log=str(log),
-                    safety=SafetyCfg(soft_start_s=0.5))  # fmt: skip
+    cfg = DeployCfg(policy=str(onnx_policy), robot="sim-lockstep", seconds=1.0, script="dribble-and-stop",
+                    log=str(log), safety=SafetyCfg(soft_start_s=0.5))  # fmt: skip
     summary = run(cfg)
     header, a = read_log(log)
     assert summary["steps"] == 75 and header["summary"]["policy_steps"] == 50
@@ -151,7 +158,7 @@ def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path
         read_command_file(str(bad))
     with pytest.raises(DeployError, match="not an ONNX graph"):
         OnnxPolicy(bad)
-    with pytest.raises(ValueError, match="--robot must be sim"):
+    with pytest.raises(ValueError, match="--robot must be one of"):
         DeployCfg(robot="go2")
     from dexdribbler.deploy.runtime import Runtime
 
@@ -165,12 +172,12 @@ def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path
 def test_ctrl_c_ends_in_a_damping_stop_and_a_written_log(onnx_policy: Path, tmp_path: Path) -> None:
     log = tmp_path / "log.npz"
     cmd = [sys.executable, "-m", "dexdribbler", "deploy", "--policy", str(onnx_policy), "--seconds", "20",
-           "--realtime", "--log", str(log)]  # fmt: skip
+           "--robot", "sim-lockstep", "--realtime", "--log", str(log)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ})
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 130, out.decode()[-2000:]
+    assert proc.returncode == 130, out.decode()[-2000:]  # (the sim process robot ignores SIGINT: test_sim_process)
     header, a = read_log(log)
     assert header["summary"]["stop_reason"] == "Ctrl-C" and a["mode"][-1] == 2
     assert (a["targets_sent_rad"][-1] == a["joint_pos_rad"][-1]).all()  # damping: hold where it is, kp 0

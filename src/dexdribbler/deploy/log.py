@@ -117,6 +117,13 @@ def replay(cfg: ReplayCfg) -> dict[str, float]:
         control_rate_hz = policy.meta.control_rate_hz
         k = 0
 
+        @property
+        def time_s(self) -> float:
+            return float(a["time_s"][self.k])
+
+        def ball_truth_b(self) -> np.ndarray:
+            return a["ball_truth_b"][self.k]
+
         def read_state(self) -> RobotState:
             k = self.k
             return RobotState(a["time_s"][k], a["joint_pos_rad"][k], a["joint_vel_radps"][k], a["quat_wxyz"][k],
@@ -133,8 +140,8 @@ def replay(cfg: ReplayCfg) -> dict[str, float]:
         def send(self, targets_rad, kp, kd) -> None:
             self.k += 1
 
-        def close(self) -> None:
-            pass
+        def close(self) -> dict[str, float]:
+            return {}
 
     robot = Recorded()
     runtime = Runtime(policy, robot, SafetyCfg(camera_timeout_s=None, state_timeout_s=1e9))
@@ -142,7 +149,7 @@ def replay(cfg: ReplayCfg) -> dict[str, float]:
     for k in range(n):
         if a["mode"][k] >= 1:  # the live run's soft start decided when the policy took over: follow it
             runtime.soft_start.start_rad, runtime.soft_start.elapsed_s = a["joint_pos_rad"][k], np.inf
-        runtime.step(a["time_s"][k], a["command_w"][k], log)
+        runtime.step(a["command_w"][k], log)
     b = log.arrays()
     policy_rows = a["mode"] == 1
     diff = float(np.abs(b["actions"][policy_rows] - a["actions"][policy_rows]).max()) if policy_rows.any() else 0.0

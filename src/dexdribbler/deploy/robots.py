@@ -2,7 +2,10 @@
 camera frames as they arrive.
 
 ``SimRobot`` is the simulated Go1 and ball (one MuJoCo world, no domain randomisation), stepped
-in lock-step with the runtime: each ``send`` advances it by one control period. Its cameras
+in lock-step with the runtime: each ``send`` advances it by one control period
+(``--robot sim-lockstep``: exact, repeatable, as fast as it computes). The same world run as its
+own real-time process behind UDP and shared memory is ``--robot sim`` (``deploy/sim_server.py``,
+``deploy/sim_client.py``). Its cameras
 give the ball's exact box in each fisheye image at the camera's frame rate (the projection of
 the ball's silhouette through the lens model, ``perception/camera.py``), without rendering;
 a robot whose frames are images runs them through a detector before they reach the runtime.
@@ -39,13 +42,25 @@ class Robot(Protocol):
     joint_names: tuple[str, ...]
     control_rate_hz: float
 
+    @property
+    def time_s(self) -> float:
+        """The robot's clock now (s): what the watchdog compares state and frame times with."""
+        ...
+
     def read_state(self) -> RobotState: ...
 
     def send(self, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None: ...
 
     def frames(self) -> list[CameraFrame]: ...
 
-    def close(self) -> None: ...
+    def ball_truth_b(self) -> np.ndarray | None:
+        """The ball's true position (body frame) where the robot knows it (a simulator), for
+        the log; None on a real robot."""
+        ...
+
+    def close(self) -> dict[str, float]:
+        """Stop talking to the robot; figures about the session (may be empty)."""
+        ...
 
 
 def silhouette_box(
@@ -119,14 +134,14 @@ class SimRobot:
             self._gains = (kp.copy(), kd.copy())
         self.world.step(torch.as_tensor(targets_rad, dtype=torch.float64)[None])
 
-    def ball_pos_b(self) -> np.ndarray:
+    def ball_truth_b(self) -> np.ndarray:
         """The ball's true position in the body frame (for logs and tests; not an input)."""
         w = self.world
         return quat_rotate_inverse(w.base_quat_w[0], w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
 
     def frames(self) -> list[CameraFrame]:
         now, out = self.time_s, []
-        center_b = self.ball_pos_b()
+        center_b = self.ball_truth_b()
         for k, mount in enumerate(self.mounts):
             if now + 1e-9 >= self.next_frame_s[k]:
                 self.next_frame_s[k] = now + self.camera_period_s
@@ -134,5 +149,6 @@ class SimRobot:
                 out.append(CameraFrame(k, now, None if box is None else Detection(box, 1.0)))
         return out
 
-    def close(self) -> None:
+    def close(self) -> dict[str, float]:
         self.world.close()
+        return {}

@@ -11,14 +11,13 @@ filter's prediction, then a stand command. Every step is logged (``deploy/log.py
 
 Commands are in the robot's body frame at the first step (world frame = that frame): a
 constant (``--command VX,VY``), the built-in ``--script dribble-and-stop`` (1 m/s forward for
-5 s, then 0: the paper's experiment) or a CSV file of ``t_s,vx_mps,vy_mps`` rows (each holds
-from its time on).
+5 s, then 0: the paper's experiment), a CSV file of ``t_s,vx_mps,vy_mps`` rows (each holds
+from its time on), the arrow keys (``--keyboard``) or a joystick (``--joystick /dev/input/js0``);
+see ``deploy/commands.py``.
 """
 
 from __future__ import annotations
 
-import csv
-import math
 import signal
 import time
 from dataclasses import dataclass, field
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dexdribbler.deploy.commands import SCRIPTS, JoystickCommand, KeyboardCommand, Schedule, read_command_file
 from dexdribbler.deploy.log import StepLog
 from dexdribbler.deploy.policy import DeployError, ObservationBuilder, OnnxPolicy, projected_gravity
 from dexdribbler.deploy.robots import Robot
@@ -34,38 +34,8 @@ from dexdribbler.perception.dataset import CAMERAS
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.sim.robots import get_robot
 
-SCRIPTS = {"dribble-and-stop": ((0.0, 1.0, 0.0), (5.0, 0.0, 0.0))}
-"""Built-in command scripts: (t_s, vx, vy) rows, each holding from its time on."""
 MODES = ("soft_start", "policy", "stopped")
-
-
-def read_command_file(path: str) -> tuple[tuple[float, float, float], ...]:
-    """``t_s,vx_mps,vy_mps`` rows (a header line is allowed), times increasing from 0."""
-    if not Path(path).is_file():
-        raise DeployError(f"--command-file {path!r} does not exist")
-    rows: list[tuple[float, float, float]] = []
-    with open(path, newline="") as f:
-        for n, row in enumerate(csv.reader(f), start=1):
-            if not row or (n == 1 and not row[0].strip().lstrip("-").replace(".", "", 1).isdigit()):
-                continue
-            try:
-                t, vx, vy = (float(v) for v in row)
-            except ValueError:
-                raise DeployError(f"--command-file {path}: line {n} {row} is not t_s,vx_mps,vy_mps") from None
-            if not all(math.isfinite(v) for v in (t, vx, vy)) or (rows and t <= rows[-1][0]) or t < 0:
-                raise DeployError(f"--command-file {path}: line {n}: times must be finite, >= 0 and increasing")
-            rows.append((t, vx, vy))
-    if not rows:
-        raise DeployError(f"--command-file {path}: no command rows")
-    return tuple(rows)
-
-
-def command_at(schedule: tuple[tuple[float, float, float], ...], t_s: float) -> np.ndarray:
-    current = (0.0, 0.0)
-    for t, vx, vy in schedule:
-        if t_s + 1e-9 >= t:
-            current = (vx, vy)
-    return np.array(current)
+ROBOTS = ("sim", "sim-lockstep", "go1")
 
 
 @dataclass
@@ -75,14 +45,28 @@ class DeployCfg:
     Attributes:
         policy: an exported ONNX policy (``dexdribbler export``), or a checkpoint, policy file
             or ``pretrained:NAME`` (exported first, next to the log).
-        robot: ``sim`` (the simulated Go1 and ball, stepped with the loop).
+        robot: ``sim`` (the simulated Go1 and ball as a separate real-time process, over
+            127.0.0.1 and shared memory) or ``sim-lockstep`` (the same world stepped inside the
+            loop: exact and repeatable, as fast as it computes) or ``go1`` (the real robot through
+            Unitree's legged SDK, ``deploy/go1.py``; needs ``--detector``).
         seconds: run length (s) after the soft start.
         command: constant ball command ``VX,VY`` (m/s, body frame at the start).
         script: a built-in command script (``dribble-and-stop``); overrides ``command``.
         command_file: a CSV of ``t_s,vx_mps,vy_mps`` rows; overrides both.
+        keyboard: the arrow keys step the command by 0.25 m/s, space zeroes it; overrides the above.
+        joystick: a Linux joystick device (``/dev/input/js0``): the left stick; overrides the above.
+        max_command_mps: (keyboard, joystick) the largest command per axis (m/s).
         ball_ahead_m: (sim) the ball's start, this far ahead of the robot.
         camera_rate_hz: (sim) frame rate of each camera.
-        realtime: pace the loop at the control rate (otherwise as fast as it computes).
+        cameras: (sim) ``boxes``: the process sends the ball's exact box per frame;
+            ``images``: it renders each fisheye frame and the runtime runs ``detector`` on it.
+        detector: a trained ball detector (``perception train``), for ``--cameras images`` and
+            the Go1.
+        go1_cameras: (go1) the front and down cameras' OpenCV devices, ``FRONT,DOWN``.
+        image_scale: (images) rendered image size as a fraction of the camera's; must be the
+            detector's.
+        realtime: (sim-lockstep) pace the loop at the control rate (``sim`` is paced by the
+            robot process's clock).
         log: where to write the step log (``.npz``); an existing file is refused unless
             ``--overwrite``.
         overwrite: replace an existing log.
@@ -96,8 +80,15 @@ class DeployCfg:
     command: str = "1.0,0.0"
     script: str | None = None
     command_file: str | None = None
+    keyboard: bool = False
+    joystick: str | None = None
+    max_command_mps: float = 1.5
     ball_ahead_m: float = 0.35
     camera_rate_hz: float = 30.0
+    cameras: str = "boxes"
+    detector: str | None = None
+    go1_cameras: str = "0,1"
+    image_scale: float = 0.25
     realtime: bool = False
     log: str = "deploy_log.npz"
     overwrite: bool = False
@@ -105,8 +96,18 @@ class DeployCfg:
     safety: SafetyCfg = field(default_factory=SafetyCfg)
 
     def __post_init__(self) -> None:
-        if self.robot not in ("sim",):
-            raise ValueError(f"--robot must be sim (no Go1 SDK adapter in this version), got {self.robot!r}")
+        if self.robot not in ROBOTS:
+            raise ValueError(f"--robot must be one of {list(ROBOTS)}, got {self.robot!r}")
+        if self.cameras not in ("boxes", "images"):
+            raise ValueError(f"--cameras must be boxes or images, got {self.cameras!r}")
+        if self.cameras == "images" and (self.robot != "sim" or self.detector is None):
+            raise ValueError("--cameras images needs --robot sim and --detector PATH (a `perception train` model)")
+        if self.robot == "go1" and self.detector is None:
+            raise ValueError("--robot go1 needs --detector PATH (a `perception train` model) for its cameras")
+        if len(self.go1_cameras.split(",")) != 2:
+            raise ValueError(f"--go1-cameras must be FRONT,DOWN (two OpenCV devices), got {self.go1_cameras!r}")
+        if not 0 < self.image_scale <= 1:
+            raise ValueError(f"--image-scale must be in (0, 1], got {self.image_scale}")
         if not self.seconds > 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
         if self.script is not None and self.script not in SCRIPTS:
@@ -114,16 +115,21 @@ class DeployCfg:
         if not self.camera_rate_hz > 0:
             raise ValueError(f"--camera-rate-hz must be > 0, got {self.camera_rate_hz}")
 
-    def schedule(self) -> tuple[tuple[float, float, float], ...]:
+    def command_source(self) -> Schedule | KeyboardCommand | JoystickCommand:
+        """The source of the ball command (``deploy/commands.py``)."""
+        if self.joystick is not None:
+            return JoystickCommand(self.joystick, self.max_command_mps)
+        if self.keyboard:
+            return KeyboardCommand(max_mps=self.max_command_mps)
         if self.command_file is not None:
-            return read_command_file(self.command_file)
+            return Schedule(read_command_file(self.command_file))
         if self.script is not None:
-            return SCRIPTS[self.script]
+            return Schedule(SCRIPTS[self.script])
         try:
             vx, vy = (float(v) for v in self.command.split(","))
         except ValueError:
             raise DeployError(f"--command must be VX,VY in m/s, got {self.command!r}") from None
-        return ((0.0, vx, vy),)
+        return Schedule(((0.0, vx, vy),))
 
 
 class Runtime:
@@ -172,11 +178,13 @@ class Runtime:
             self.ball_b = np.array([*self.observer.filter.x[:2], 0.0])
         return self.ball_b, lost
 
-    def step(self, now_s: float, command_w: np.ndarray, log: StepLog, truth_b: np.ndarray | None = None) -> str:
+    def step(self, command_w: np.ndarray, log: StepLog) -> str:
         """One control period; returns the mode it ran in (``MODES``)."""
-        t0 = time.perf_counter()
         state = self.robot.read_state()
+        t0 = time.perf_counter()
+        now_s = self.robot.time_s
         frames = self.robot.frames()
+        truth_b = self.robot.ball_truth_b()
         up_b = -projected_gravity(state.quat_wxyz)
         ball_b, lost = self._ball(frames, state, up_b)
         command_w = self.ball_loss.command(command_w)
@@ -229,17 +237,53 @@ def resolve_onnx(source: str, out_dir: Path) -> Path:
     return path
 
 
-def run(cfg: DeployCfg) -> dict[str, float]:
+def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
+    """The robot ``cfg.robot`` names (``ROBOTS``)."""
     from dexdribbler.deploy.robots import SimRobot
 
-    schedule = cfg.schedule()  # a bad command file fails before anything moves
+    if cfg.robot == "sim-lockstep":
+        return SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz)
+    from dexdribbler.deploy.sim_client import SimProcessRobot
+    from dexdribbler.deploy.sim_server import SimServerCfg
+    from dexdribbler.perception.detector import BallDetector
+
+    detector = None
+    if cfg.detector is not None:
+        try:
+            detector = BallDetector.load(cfg.detector)
+        except (ValueError, FileNotFoundError) as exc:
+            raise DeployError(f"--detector {cfg.detector}: {exc}") from None
+    if cfg.robot == "go1":
+        from dexdribbler.deploy.go1 import Go1Robot
+
+        assert detector is not None
+        devices = tuple(int(d) if d.strip().isdigit() else d.strip() for d in cfg.go1_cameras.split(","))
+        return Go1Robot(get_robot("go1").joint_names, detector, devices)  # type: ignore[arg-type]
+    server = SimServerCfg(
+        client_port=0, seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz,
+        cameras=cfg.cameras, image_scale=cfg.image_scale,
+    )  # fmt: skip
+    return SimProcessRobot(server, detector, state_wait_s=safety.state_timeout_s)
+
+
+def run(cfg: DeployCfg) -> dict[str, float]:
+    if not cfg.max_command_mps > 0:
+        raise DeployError(f"--max-command-mps must be > 0, got {cfg.max_command_mps}")
     log_path = Path(cfg.log)
     if log_path.exists() and not cfg.overwrite:
         raise DeployError(f"--log {cfg.log} exists; choose another path or pass --overwrite")
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    policy = OnnxPolicy(resolve_onnx(cfg.policy, log_path.parent))
-    robot = SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz)
-    runtime = Runtime(policy, robot, cfg.safety)
+    source = cfg.command_source()  # a bad command file or joystick fails before anything moves
+    robot: Robot | None = None
+    try:
+        policy = OnnxPolicy(resolve_onnx(cfg.policy, log_path.parent))
+        robot = make_robot(cfg, cfg.safety)
+        runtime = Runtime(policy, robot, cfg.safety)
+    except BaseException:
+        source.close()
+        if robot is not None:
+            robot.close()
+        raise
     log = StepLog({"policy": cfg.policy, "robot": cfg.robot, "control_rate_hz": policy.meta.control_rate_hz})
     stop = {"signal": 0}
     previous = signal.signal(signal.SIGINT, lambda signum, _f: stop.update(signal=signum))
@@ -247,25 +291,25 @@ def run(cfg: DeployCfg) -> dict[str, float]:
     start, policy_steps, stopped_at = time.monotonic(), 0, None
     try:
         for k in range(steps):
-            now = robot.time_s
             # the script's clock starts when the policy takes over; zero command during the soft start
-            command = command_at(schedule, policy_steps * runtime.dt_s) if runtime.soft_start.done else np.zeros(2)
+            command = source(policy_steps * runtime.dt_s) if runtime.soft_start.done else np.zeros(2)
             policy_steps += runtime.soft_start.done
             if stop["signal"]:
                 runtime.watchdog.reason = runtime.watchdog.reason or "Ctrl-C"
-            mode = runtime.step(now, command, log, truth_b=robot.ball_pos_b())
+            mode = runtime.step(command, log)
             if mode == "stopped":
                 stopped_at = k if stopped_at is None else stopped_at
                 if k - stopped_at >= round(1.0 / runtime.dt_s):  # the damping stop held for 1 s
                     break
-            if cfg.realtime:
+            if cfg.realtime and cfg.robot == "sim-lockstep":
                 time.sleep(max(0.0, start + (k + 1) * runtime.dt_s - time.monotonic()))
     finally:
         signal.signal(signal.SIGINT, previous)
+        source.close()
         summary = log.summary()
         summary["stop_reason"] = runtime.watchdog.reason or ""
+        summary.update({f"robot_{k}": float(v) for k, v in robot.close().items()})
         log.write(log_path, summary)
-        robot.close()
     return summary
 
 

@@ -93,11 +93,14 @@ def tilt_rad(quat_wxyz: np.ndarray) -> float:
 
 class Watchdog:
     """Decides the damping stop: stale state, stale camera frames, tilt or a NaN anywhere.
-    Once tripped it stays tripped (the reason is kept); a restart is a new run."""
+    Once tripped it stays tripped (the reason is kept); a restart is a new run. Before the
+    first camera frame, the frame age counts from the first check (cameras take a moment to
+    deliver their first frame)."""
 
     def __init__(self, cfg: SafetyCfg) -> None:
         self.cfg = cfg
         self.reason: str | None = None
+        self.started_s: float | None = None
 
     def check(
         self, now_s: float, state_time_s: float, last_frame_s: float | None, quat_wxyz: np.ndarray, *values: np.ndarray
@@ -105,12 +108,14 @@ class Watchdog:
         if self.reason is not None:
             return self.reason
         cfg = self.cfg
+        self.started_s = now_s if self.started_s is None else self.started_s
+        frame_age_s = now_s - (self.started_s if last_frame_s is None else last_frame_s)
         if not all(np.isfinite(v).all() for v in (quat_wxyz, *values)) or not math.isfinite(state_time_s):
             self.reason = "NaN in the robot state or the policy output"
         elif now_s - state_time_s > cfg.state_timeout_s:
             self.reason = f"robot state {now_s - state_time_s:.3f} s old (limit {cfg.state_timeout_s} s)"
-        elif cfg.camera_timeout_s is not None and (last_frame_s is None or now_s - last_frame_s > cfg.camera_timeout_s):
-            age = "never" if last_frame_s is None else f"{now_s - last_frame_s:.3f} s ago"
+        elif cfg.camera_timeout_s is not None and frame_age_s > cfg.camera_timeout_s:
+            age = f"never in {frame_age_s:.3f} s" if last_frame_s is None else f"{frame_age_s:.3f} s ago"
             self.reason = f"last camera frame {age} (limit {cfg.camera_timeout_s} s)"
         elif tilt_rad(quat_wxyz) > cfg.max_tilt_rad:
             self.reason = f"body tilt {tilt_rad(quat_wxyz):.2f} rad (limit {cfg.max_tilt_rad} rad)"
