@@ -43,6 +43,8 @@ def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.eval import report as ev
     from dexdribbler.eval.track import EvalTrackCfg, eval_track
     from dexdribbler.learning.config import TrainCfg
+    from dexdribbler.learning.distill import DistillCfg
+    from dexdribbler.learning.distill import main as distill
     from dexdribbler.learning.export import ExportCfg
     from dexdribbler.learning.export import main as export
     from dexdribbler.learning.runner import main as train
@@ -63,6 +65,7 @@ def _commands() -> dict[tuple[str, ...], Command]:
 
     return {
         ("train",): Command(TrainCfg, train, "train a method preset (PPO + context estimator) with checkpoints"),
+        ("distill",): Command(DistillCfg, distill, "a dribbling student imitating a planner-driven walker (DAgger)"),
         ("export",): Command(ExportCfg, export, "checkpoint -> one ONNX graph (history -> joint targets) + metadata"),
         ("bench", "sim"): Command(BenchSimCfg, bench_sim, "simulation throughput against plain batched MuJoCo"),
         ("bench", "train"): Command(BenchTrainCfg, bench_train, "end-to-end training throughput with its breakdown"),

@@ -35,6 +35,7 @@ from dexdribbler.utils.threads import torch_threads
 Policy = Callable[[TensorDict], torch.Tensor]
 PAPER_TERRAINS = ("low", "mid", "high", "ramp", "gravel")
 GUIDED = "guided:"
+PUSHER = "pusher:"
 """Prefix of the hierarchical baseline: a locomotion policy commanded by the guidance
 (``guidance/planner.py``)."""
 
@@ -58,19 +59,22 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
         raise ValueError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
     if source in SCRIPTED:
         return PolicySpec(name or source, source, "dexdribbler", backend)
-    if source.startswith(GUIDED):
-        walker = source[len(GUIDED) :]
+    if source.startswith((GUIDED, PUSHER)):
+        prefix = GUIDED if source.startswith(GUIDED) else PUSHER
+        walker = source[len(prefix) :]
         state = _load_state(walker)
         if state["train_cfg"].get("task") != "locomotion":
-            raise ValueError(f"{source!r}: the guided baseline commands a locomotion policy; {walker!r} is not one")
-        label = f"guided:{Path(walker).stem.removeprefix('pretrained:')}"
+            raise ValueError(
+                f"{source!r}: the {prefix[:-1]} baseline commands a locomotion policy; {walker!r} is not one"
+            )
+        label = f"{prefix}{Path(walker).stem.removeprefix('pretrained:')}"
         return PolicySpec(name or label, source, "dexdribbler", backend)
     from dexdribbler.learning.policy_file import resolve
 
     path = Path(resolve(source))
     if not path.is_file():
         raise ValueError(
-            f"policy {source!r} is neither a scripted policy {list(SCRIPTED)}, guided:<locomotion policy>, "
+            f"policy {source!r} is neither a scripted policy {list(SCRIPTED)}, guided:/pusher:<locomotion policy>, "
             "pretrained:NAME nor an existing file"
         )
     if path.suffix == ".onnx":
@@ -135,7 +139,7 @@ def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, dura
 def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
     if spec.source in SCRIPTED:
         return scripted_policy(spec.source, env, seed=seed)
-    if spec.source.startswith(GUIDED):
+    if spec.source.startswith((GUIDED, PUSHER)):
         from dexdribbler.guidance.planner import guided_policy
 
         return guided_policy(spec.source, env)

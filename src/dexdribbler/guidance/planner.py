@@ -15,6 +15,12 @@ planner reaches with perceived ball velocities. The saturation (direction kept) 
 keep the command inside the range the walker was trained on (``tasks/locomotion.py``);
 training saturates v_ref at 1 m/s too (``TrainCfg.guidance``). Nothing here is trained: the
 baseline shows what the guidance alone achieves with a walking policy under it.
+
+``pusher:<locomotion policy>`` commands the same walker with a hand planner instead
+(:func:`behind_ball_command`): get behind the ball along the command, going round it if need
+be, and follow it at the command's speed. It reads the simulator's ball and body positions
+(privileged, like v_ref above); it is the teacher of the distillation stage
+(``learning/distill.py``) and a second hierarchical baseline.
 """
 
 from __future__ import annotations
@@ -26,9 +32,11 @@ from tensordict import TensorDict
 
 from dexdribbler.guidance.feedback import saturate
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.state import rotate_yaw_inverse
+from dexdribbler.tasks.state import read_snapshot, rotate_yaw_inverse
 
 PREFIX = "guided:"
+PUSHER = "pusher:"
+PLANNERS = ("guidance", "behind-ball")
 SHARED_SLOTS = 44
 """Slots 0-43 of a step observation (gravity, joints, last action, gait clock, yaw) mean the
 same in both tasks (``docs/learning.md``)."""
@@ -39,6 +47,36 @@ def planner_command(v_ref_w: torch.Tensor, yaw: torch.Tensor, ball_b: torch.Tens
     body yaw (N,) and the observed ball position (body frame, (N, >= 2))."""
     v_yaw = saturate(rotate_yaw_inverse(yaw, v_ref_w), 1.0)
     turn = (yaw_gain * torch.atan2(ball_b[:, 1], ball_b[:, 0])).clamp(-1.0, 1.0)
+    return torch.cat([v_yaw, turn[:, None]], dim=-1)
+
+
+def behind_ball_command(
+    ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, command_w: torch.Tensor, yaw: torch.Tensor,
+    behind_m: float = 0.28, gain_per_s: float = 1.5, yaw_gain: float = 2.0, clear_m: float = 0.45,
+) -> torch.Tensor:  # fmt: skip
+    """(N, 3) locomotion command of the behind-the-ball planner (``pusher:`` policies).
+
+    In the frame of the ball command c (c_hat along it, n_hat to its left), the body goes to
+    p* = p_ball - d c_hat and follows the ball from there at |c| (``d = behind_m``):
+
+        v = |c| c_hat + k (p* - p_base)               when the body is behind the ball,
+        v = k (p_ball - d c_hat + s r n_hat - p_base)  otherwise (round it, on its side s, r = clear_m),
+
+    "behind" meaning (p_base - p_ball) . c_hat < -0.2 m; v is saturated at 1 m/s (direction
+    kept) in the yaw frame and the yaw rate k_yaw (angle of c_hat in the yaw frame) turns the body
+    along the command (clipped to 1 rad/s). Positions and c in the world frame (N, 2 or 3).
+    """
+    c = command_w[:, :2]
+    c_hat = c / c.norm(dim=1, keepdim=True).clamp_min(1e-3)
+    n_hat = torch.stack([-c_hat[:, 1], c_hat[:, 0]], dim=1)
+    rel = base_pos_w[:, :2] - ball_pos_w[:, :2]
+    side = torch.where((rel * n_hat).sum(dim=1, keepdim=True) >= 0, 1.0, -1.0)
+    behind = (rel * c_hat).sum(dim=1, keepdim=True) < -0.2
+    target = ball_pos_w[:, :2] - behind_m * c_hat + torch.where(behind, 0.0, side * clear_m) * n_hat
+    follow = torch.where(behind, c.norm(dim=1, keepdim=True) * c_hat, torch.zeros_like(c))
+    v_yaw = saturate(rotate_yaw_inverse(yaw, follow + gain_per_s * (target - base_pos_w[:, :2])), 1.0)
+    c_hat_yaw = rotate_yaw_inverse(yaw, c_hat)
+    turn = (yaw_gain * torch.atan2(c_hat_yaw[:, 1], c_hat_yaw[:, 0])).clamp(-1.0, 1.0)
     return torch.cat([v_yaw, turn[:, None]], dim=-1)
 
 
@@ -53,7 +91,10 @@ class GuidedPolicy:
         yaw_gain: k_yaw (1/s).
     """
 
-    def __init__(self, source: str, env: DribbleEnv, yaw_gain: float = 2.0) -> None:
+    def __init__(self, source: str, env: DribbleEnv, yaw_gain: float = 2.0, planner: str = "guidance") -> None:
+        if planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
+        self.planner = planner
         from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor
         from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 
@@ -75,9 +116,13 @@ class GuidedPolicy:
 
     def __call__(self, obs: TensorDict) -> torch.Tensor:
         env = self.env
-        v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
         yaw = env.history[:, -1, 43] / env.obs_scale[43]
-        command = planner_command(v_ref_w, yaw, env.ball_observed_b, self.yaw_gain)
+        if self.planner == "behind-ball":
+            s = read_snapshot(env.world, env.device)
+            command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain)
+        else:
+            v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
+            command = planner_command(v_ref_w, yaw, env.ball_observed_b, self.yaw_gain)
         scaled = command * self.scale
         fresh = (env.episode_length_buf == 0) | ~self._started
         self.command_history = torch.cat([self.command_history[:, 1:], scaled[:, None]], dim=1)
@@ -90,6 +135,8 @@ class GuidedPolicy:
 
 
 def guided_policy(source: str, env: DribbleEnv) -> Callable[[TensorDict], torch.Tensor]:
-    """``guided:<source>`` -> the policy; ``source`` a locomotion checkpoint, policy file or
-    ``pretrained:NAME``."""
+    """``guided:<source>`` (the guidance's v_ref) or ``pusher:<source>`` (the behind-the-ball
+    planner) -> the policy; ``source`` a locomotion checkpoint, policy file or ``pretrained:NAME``."""
+    if source.startswith(PUSHER):
+        return GuidedPolicy(source[len(PUSHER) :], env, planner="behind-ball")
     return GuidedPolicy(source[len(PREFIX) :] if source.startswith(PREFIX) else source, env)

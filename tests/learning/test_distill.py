@@ -1,0 +1,77 @@
+"""The distillation stage: the behind-the-ball planner it imitates, its schedule, and a tiny run
+whose student imitates the teacher better than the walker it started from."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from dexdribbler.guidance.planner import behind_ball_command, guided_policy
+from dexdribbler.learning.checkpoint import load_checkpoint
+from dexdribbler.learning.distill import DistillCfg, beta, imitation_update, run_distill
+from dexdribbler.learning.runner import Trainer
+from tests.learning.helpers import tiny_cfg
+
+
+def test_the_planner_follows_from_behind_and_goes_round_a_ball_it_is_ahead_of() -> None:
+    ball = torch.tensor([[1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
+    base = torch.tensor([[0.72, 0.0], [1.3, 0.1], [0.0, -2.0]])  # on the spot behind; ahead; far behind (yaw +90)
+    command = torch.tensor([[0.5, 0.0], [0.5, 0.0], [0.0, 0.8]])
+    yaw = torch.tensor([0.0, 0.0, math.pi / 2])
+    out = behind_ball_command(ball, base, command, yaw, behind_m=0.28, gain_per_s=1.5, clear_m=0.45)
+    torch.testing.assert_close(out[0], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # follow at |c|
+    # ahead of the ball, left of its line: to the point 0.45 m left of the spot behind it, at 1.5 /s, saturated
+    to = torch.tensor([1.0 - 0.28 - 1.3, 0.45 - 0.1])
+    torch.testing.assert_close(out[1, :2], to / to.norm(), atol=1e-6, rtol=0)
+    # heading +y along c: 1.72 m behind -> forward, |c| + 1.5 x 1.72 saturated at 1 m/s; no turn
+    torch.testing.assert_close(out[2], torch.tensor([1.0, 0.0, 0.0]), atol=1e-5, rtol=0)
+    turned = behind_ball_command(ball[:1], base[:1], command[:1], torch.tensor([0.3]), yaw_gain=2.0)
+    assert turned[0, 2] == pytest.approx(-0.6, abs=1e-6)  # the body turns back onto the command
+
+
+def test_the_teacher_share_falls_from_one_to_zero() -> None:
+    assert [beta(i, 4) for i in range(6)] == [1.0, 0.75, 0.5, 0.25, 0.0, 0.0]
+    assert beta(0, 0) == 0.0
+    with pytest.raises(ValueError, match="--teacher must be"):
+        DistillCfg(teacher="pretrained:go1_locomotion")
+    with pytest.raises(ValueError, match="--epochs must be >= 1"):
+        DistillCfg(epochs=0)
+
+
+def test_a_tiny_run_writes_curves_and_a_policy_file_and_its_update_imitates(
+    locomotion_run: Path, tmp_path: Path
+) -> None:
+    cfg = DistillCfg(teacher=f"pusher:{locomotion_run}", steps_per_iteration=8, teacher_iterations=2, epochs=2,
+                     mini_batches=2, learning_rate=3e-4,
+                     train=tiny_cfg(tmp_path, iterations=4, init=str(locomotion_run)))  # fmt: skip
+    run_dir = run_distill(cfg)
+    with open(run_dir / "curves.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [float(r["beta"]) for r in rows] == [1.0, 0.5, 0.0, 0.0]
+    assert all(math.isfinite(float(r["bc_loss"])) and float(r["ball_vel_error_mps"]) >= 0 for r in rows)
+    student = load_checkpoint(run_dir / "student.pt")
+    assert "critic" not in student and "optimizer" not in student  # a policy file: `train --init` warms the critic
+    # the update itself: on a fixed batch of teacher actions the student's error falls
+    trainer = Trainer(tiny_cfg(tmp_path, iterations=4, init=str(locomotion_run), run_name="fixed"), quiet=True)
+    env, actor = trainer.env, trainer.alg.actor
+    teacher = guided_policy(f"pusher:{locomotion_run}", env)
+    assert teacher.planner == "behind-ball"
+    obs, batch, targets = env.get_observations(), [], []
+    with torch.no_grad():
+        for _ in range(8):
+            targets.append(teacher(obs).clone())
+            batch.append(obs.clone())
+            obs, _, _, _ = env.step(targets[-1])
+    obs_b, act_b = torch.cat(batch), torch.cat(targets)
+    with torch.no_grad():
+        before = float((actor(obs_b) - act_b).square().mean())
+    optimizer = torch.optim.Adam(actor.parameters(), lr=1e-3)
+    imitation_update(actor, optimizer, obs_b, act_b, 1.0, trainer.alg.estimator_slices, 30, 1, torch.Generator())
+    with torch.no_grad():
+        after = float((actor(obs_b) - act_b).square().mean())
+    trainer.close()
+    assert after < 0.5 * before
