@@ -71,3 +71,23 @@ def test_a_dribbling_policy_or_a_missing_file_is_refused(tmp_path: Path) -> None
 def test_a_locomotion_policy_evaluated_as_a_dribbler_is_pointed_to_guided(walker: Path) -> None:
     with pytest.raises(ValueError, match=f"is a locomotion policy.*guided:{walker}"):
         resolve_policy_spec(str(walker))
+
+
+def test_pusher_is_the_same_walker_under_the_behind_the_ball_planner(walker: Path, tmp_path: Path) -> None:
+    from dexdribbler.guidance.planner import behind_ball_command
+    from dexdribbler.tasks.state import read_snapshot
+
+    spec = resolve_policy_spec(f"pusher:{walker}")
+    assert spec.name == "pusher:last"
+    env = make_eval_env(spec, "flat", 4, seed=0, duration_s=1.0)
+    policy = load_eval_policy(spec, env, seed=0)
+    obs = env.get_observations()
+    for _ in range(3):
+        obs, _, _, _ = env.step(policy(obs))
+    policy(obs)
+    s = read_snapshot(env.world, env.device)
+    expected = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, env.history[:, -1, 43])
+    torch.testing.assert_close(policy.command, expected)
+    env.close()
+    with pytest.raises(ValueError, match="does not exist"):
+        resolve_policy_spec(f"pusher:{tmp_path / 'none.pt'}")

@@ -38,15 +38,15 @@ def test_the_teacher_share_falls_from_one_to_zero() -> None:
     assert beta(0, 0) == 0.0
     with pytest.raises(ValueError, match="--teacher must be"):
         DistillCfg(teacher="pretrained:go1_locomotion")
-    with pytest.raises(ValueError, match="--epochs must be >= 1"):
-        DistillCfg(epochs=0)
+    with pytest.raises(ValueError, match="--batch-size must be >= 1"):
+        DistillCfg(batch_size=0)
 
 
 def test_a_tiny_run_writes_curves_and_a_policy_file_and_its_update_imitates(
     locomotion_run: Path, tmp_path: Path
 ) -> None:
-    cfg = DistillCfg(teacher=f"pusher:{locomotion_run}", steps_per_iteration=8, teacher_iterations=2, epochs=2,
-                     mini_batches=2, learning_rate=3e-4,
+    cfg = DistillCfg(teacher=f"pusher:{locomotion_run}", steps_per_iteration=8, teacher_iterations=2,
+                     updates_per_iteration=4, batch_size=32, buffer_iterations=2, learning_rate=3e-4,
                      train=tiny_cfg(tmp_path, iterations=4, init=str(locomotion_run)))  # fmt: skip
     run_dir = run_distill(cfg)
     with open(run_dir / "curves.csv") as f:
@@ -70,7 +70,7 @@ def test_a_tiny_run_writes_curves_and_a_policy_file_and_its_update_imitates(
     with torch.no_grad():
         before = float((actor(obs_b) - act_b).square().mean())
     optimizer = torch.optim.Adam(actor.parameters(), lr=1e-3)
-    imitation_update(actor, optimizer, obs_b, act_b, 1.0, trainer.alg.estimator_slices, 30, 1, torch.Generator())
+    imitation_update(actor, optimizer, obs_b, act_b, 1.0, trainer.alg.estimator_slices, 30, 64, torch.Generator())
     with torch.no_grad():
         after = float((actor(obs_b) - act_b).square().mean())
     trainer.close()

@@ -7,8 +7,9 @@ that gets behind the ball and follows it, reading the simulator's positions). Ev
 runs ``steps_per_iteration`` control steps of ``num_envs`` envs, each env driven by the
 teacher with probability beta (1 at the start, falling linearly to 0 over
 ``teacher_iterations``) and by the student's mean action otherwise, and records the teacher's
-action at every visited state (DAgger, Ross et al. 2011). The student then takes ``epochs`` x
-``mini_batches`` Adam steps on
+action at every visited state (DAgger, Ross et al. 2011). The student then takes
+``updates_per_iteration`` Adam steps, each on ``batch_size`` samples drawn from the data of the
+last ``buffer_iterations`` iterations (the aggregated data set, bounded), on
 
     L = || mu_theta(O_t, z_t) - a_teacher ||^2 + c_est || z_t - z*_t ||^2
 
@@ -50,8 +51,9 @@ class DistillCfg:
         teacher: ``pusher:<locomotion policy>`` (or ``guided:<locomotion policy>``).
         steps_per_iteration: control steps per env and iteration.
         teacher_iterations: beta falls from 1 to 0 over this many iterations.
-        epochs: passes over each iteration's data.
-        mini_batches: mini-batches per pass.
+        updates_per_iteration: Adam steps per iteration.
+        batch_size: samples per step.
+        buffer_iterations: the steps sample the data of this many last iterations.
         learning_rate: Adam's.
         train: everything else, as for ``train``: the method preset (env and estimator
             targets), ``init`` (the student's start: the walker), ``num_envs``, ``iterations``
@@ -62,13 +64,14 @@ class DistillCfg:
     teacher: str = "pusher:pretrained:go1_locomotion"
     steps_per_iteration: int = 24
     teacher_iterations: int = 20
-    epochs: int = 2
-    mini_batches: int = 4
+    updates_per_iteration: int = 50
+    batch_size: int = 4096
+    buffer_iterations: int = 8
     learning_rate: float = 3e-4
     train: TrainCfg = field(default_factory=_distill_train_cfg)
 
     def __post_init__(self) -> None:
-        for name in ("steps_per_iteration", "epochs", "mini_batches"):
+        for name in ("steps_per_iteration", "updates_per_iteration", "batch_size", "buffer_iterations"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
         if self.teacher_iterations < 0:
@@ -88,19 +91,19 @@ def beta(iteration: int, teacher_iterations: int) -> float:
 
 def imitation_update(
     actor: torch.nn.Module, optimizer: torch.optim.Optimizer, obs: TensorDict, actions: torch.Tensor, coef: float,
-    slices: dict[str, slice], epochs: int, mini_batches: int, generator: torch.Generator,
+    slices: dict[str, slice], updates: int, batch_size: int, generator: torch.Generator,
 ) -> list[float]:  # fmt: skip
-    """``epochs`` x ``mini_batches`` Adam steps on ||mu(O) - a_teacher||^2 + coef L_est (module
-    docstring); returns the imitation term of each step."""
+    """``updates`` Adam steps on ||mu(O) - a_teacher||^2 + coef L_est (module docstring), each on
+    ``batch_size`` samples drawn from ``obs``/``actions``; returns the imitation term of each."""
     losses = []
-    for _ in range(epochs):
-        for idx in torch.randperm(actions.shape[0], generator=generator).chunk(mini_batches):
-            imitation = (actor(obs[idx]) - actions[idx]).square().mean()
-            estimator, _ = actor.estimator_losses(slices)  # type: ignore[operator]
-            optimizer.zero_grad()
-            (imitation + coef * estimator).backward()
-            optimizer.step()
-            losses.append(imitation.item())
+    for _ in range(updates):
+        idx = torch.randint(actions.shape[0], (min(batch_size, actions.shape[0]),), generator=generator)
+        imitation = (actor(obs[idx]) - actions[idx]).square().mean()
+        estimator, _ = actor.estimator_losses(slices)  # type: ignore[operator]
+        optimizer.zero_grad()
+        (imitation + coef * estimator).backward()
+        optimizer.step()
+        losses.append(imitation.item())
     return losses
 
 
@@ -119,11 +122,13 @@ def run_distill(cfg: DistillCfg) -> Path:
         optimizer = torch.optim.Adam(actor.parameters(), lr=cfg.learning_rate)
         generator = torch.Generator().manual_seed(train.seed)
         rows: list[dict[str, float]] = []
+        buffer_obs: list[TensorDict] = []
+        buffer_act: list[torch.Tensor] = []
         obs = env.get_observations()
         start = time.time()
         for it in range(iterations):
             t0, share = time.time(), beta(it, cfg.teacher_iterations)
-            batch_obs, batch_act, error = [], [], 0.0
+            error = 0.0
             actor.eval()
             with torch.no_grad():  # not inference mode: the recorded tensors feed the update
                 for _ in range(cfg.steps_per_iteration):
@@ -131,16 +136,17 @@ def run_distill(cfg: DistillCfg) -> Path:
                     actor.update_normalization(obs)
                     a_student = actor(obs)
                     use_teacher = torch.rand(env.num_envs, 1, generator=generator) < share
-                    batch_obs.append(obs.clone())
-                    batch_act.append(a_teacher.clone())
+                    buffer_obs.append(obs.select("policy", actor.estimator_group).clone())
+                    buffer_act.append(a_teacher.clone())
                     with torch_threads(1):
                         obs, _, _, extras = env.step(torch.where(use_teacher, a_teacher, a_student))
                     error += float(extras["log"]["Metrics/ball_vel_error_mps"]) / cfg.steps_per_iteration
-            data_obs = torch.cat(batch_obs)
-            data_act = torch.cat(batch_act)
+            keep = cfg.buffer_iterations * cfg.steps_per_iteration
+            del buffer_obs[:-keep], buffer_act[:-keep]
             actor.train()
-            losses = imitation_update(actor, optimizer, data_obs, data_act, coef, trainer.alg.estimator_slices,
-                                      cfg.epochs, cfg.mini_batches, generator)  # fmt: skip
+            losses = imitation_update(actor, optimizer, torch.cat(buffer_obs), torch.cat(buffer_act), coef,
+                                      trainer.alg.estimator_slices, cfg.updates_per_iteration, cfg.batch_size,
+                                      generator)  # fmt: skip
             steps = cfg.steps_per_iteration * num_envs
             row = {"iteration": it + 1, "env_steps": steps * (it + 1), "beta": share,
                    "bc_loss": sum(losses) / len(losses), "ball_vel_error_mps": error,
