@@ -197,5 +197,6 @@ def test_the_deploy_benchmark_reports_loop_and_detector_times(capsys) -> None:
 
     out = main(BenchDeployCfg(steps=20, repeats=1, frames=3))
     assert 0 < out["loop_ms_p50"] <= out["loop_ms_p99"] and 0 < out["detector_ms_p50"] <= out["detector_ms_p99"]
-    assert out["period_with_two_frames_ms"] == pytest.approx(out["loop_ms_p99"] + 2 * out["detector_ms_p99"])
+    assert out["period_with_two_frames_ms"] == pytest.approx(out["loop_ms_p99"] + out["detector_two_ms_p99"])
+    assert out["detector_two_ms_p50"] > out["detector_ms_p50"]  # two frames cost more than one
     assert "| detector per frame (232 x 200 px" in capsys.readouterr().out

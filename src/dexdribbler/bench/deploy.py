@@ -6,10 +6,12 @@ frame, against the 20 ms control period.
   safety), ``steps`` steps each; p50 and p99 of each run's per-step compute, the median over runs.
 - ``detector``: ``frames`` single-image calls of the ball detector (a ``perception train``
   checkpoint, or an untrained network of the default width, which costs the same) at its image
-  size, with the default flip test; p50 and p99.
+  size, with the default flip test, on one frame and on both cameras' frames in one call; p50
+  and p99.
 - ``pipeline``: the compute of one period in which both cameras' frames arrive (loop p99 plus
-  two detector calls at p99), and the share of one core the whole pipeline keeps busy with both
-  cameras at ``camera_rate_hz`` (loop p50 at the control rate plus 2 x rate x detector p50).
+  the p99 of one detector call on both frames, as the runtime batches them), and the share of
+  one core the whole pipeline keeps busy with both cameras at ``camera_rate_hz`` (loop p50 at
+  the control rate plus 2 x rate x detector p50).
 """
 
 from __future__ import annotations
@@ -85,23 +87,25 @@ def detector_figures(cfg: BenchDeployCfg) -> dict[str, float]:
     else:
         height, width, _ = image_shape(cfg.image_scale)
         detector = BallDetector(BallNet(), (width, height))
-    image = np.random.default_rng(0).integers(0, 255, size=(1, height, width, 3), dtype=np.uint8)
-    times = []
+    images = np.random.default_rng(0).integers(0, 255, size=(2, height, width, 3), dtype=np.uint8)
+    out: dict[str, float] = {}
     with torch_threads(cfg.threads):
-        for k in range(cfg.frames + 5):
-            t0 = time.perf_counter()
-            detector.detect(image)
-            if k >= 5:  # the first calls warm up
-                times.append((time.perf_counter() - t0) * 1e3)
-    p50, p99 = np.percentile(times, [50, 99])
-    return {"detector_ms_p50": float(p50), "detector_ms_p99": float(p99), "image_px": f"{width} x {height}"}
+        for batch, key in ((1, "detector_ms"), (2, "detector_two_ms")):  # one camera's frame; both in one call
+            times = []
+            for k in range(cfg.frames + 5):
+                t0 = time.perf_counter()
+                detector.detect(images[:batch])
+                if k >= 5:  # the first calls warm up
+                    times.append((time.perf_counter() - t0) * 1e3)
+            out[f"{key}_p50"], out[f"{key}_p99"] = (float(v) for v in np.percentile(times, [50, 99]))
+    return {**out, "image_px": f"{width} x {height}"}  # type: ignore[dict-item]
 
 
 def main(cfg: BenchDeployCfg) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         out: dict[str, object] = {**loop_figures(cfg, Path(tmp)), **detector_figures(cfg)}
     period_ms = 20.0
-    worst = out["loop_ms_p99"] + 2 * out["detector_ms_p99"]  # type: ignore[operator]
+    worst = out["loop_ms_p99"] + out["detector_two_ms_p99"]  # type: ignore[operator]
     busy = (out["loop_ms_p50"] / period_ms) + 2 * cfg.camera_rate_hz * out["detector_ms_p50"] / 1e3  # type: ignore[operator]
     out.update(period_with_two_frames_ms=worst, core_busy_fraction=busy)
     runs = ", ".join(f"{v:.2f}" for v in out.pop("loop_ms_p99_runs"))  # type: ignore[union-attr]
@@ -114,6 +118,11 @@ def main(cfg: BenchDeployCfg) -> dict[str, object]:
         f"| detector per frame ({out['image_px']} px, {cfg.threads} thread), p50 / p99 | "
         f"{out['detector_ms_p50']:.2f} / {out['detector_ms_p99']:.2f} ms |"
     )
-    print(f"| a period with both cameras' frames (loop p99 + 2 detector p99) | {worst:.2f} ms of {period_ms:.0f} ms |")
+    print(
+        f"| both cameras' frames in one call, p50 / p99 | {out['detector_two_ms_p50']:.2f} / "
+        f"{out['detector_two_ms_p99']:.2f} ms |"
+    )
+    print(f"| a period with both cameras' frames (loop p99 + both-frame call p99) | {worst:.2f} ms of "
+          f"{period_ms:.0f} ms |")  # fmt: skip
     print(f"| one core busy with both cameras at {cfg.camera_rate_hz:g} Hz | {100 * busy:.0f} % |")
     return out

@@ -13,7 +13,7 @@ on the remote, as Unitree's examples describe) before the runtime starts.
   order FR, FL, RR, RL x hip, thigh, calf (motors 0-11) is mapped to the policy's joint order
   by name; a policy with other joints is refused.
 - Cameras: two OpenCV devices (front, down), each read by its own thread; every new frame is
-  resized to the detector's input and run through it in ``frames``.
+  resized to the detector's input; the new frames of a period go through it in one batch.
 
 Nothing here runs in the tests against a robot: they check the mapping on the SDK's own
 ``LowState``/``LowCmd`` objects and send one command to a stand-in on 127.0.0.1.
@@ -27,9 +27,8 @@ import time
 import numpy as np
 
 from dexdribbler.deploy.policy import DeployError, RobotState
-from dexdribbler.deploy.robots import CameraFrame
+from dexdribbler.deploy.robots import CameraFrame, detect_frames
 from dexdribbler.perception.detector import BallDetector
-from dexdribbler.perception.observer import Detection
 
 UNITREE_ORDER = tuple(f"{leg}_{part}_joint" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf"))
 """Unitree's motor indices 0-11 by joint name."""
@@ -157,17 +156,14 @@ class Go1Robot:
     def frames(self) -> list[CameraFrame]:
         import cv2
 
-        out = []
+        size = (self.detector.width, self.detector.height)
+        new, scale = [], 1.0
         for k, camera in enumerate(self.cameras):
-            new = camera.new_frame()
-            if new is None:
-                continue
-            t, image = new
-            scale = self.detector.width / image.shape[1]
-            small = cv2.resize(image, (self.detector.width, self.detector.height), interpolation=cv2.INTER_AREA)
-            found = self.detector.detect(small[None])[0]
-            out.append(CameraFrame(k, t, None if found is None else Detection(found[0] / scale, found[1])))
-        return out
+            frame = camera.new_frame()
+            if frame is not None:
+                scale = self.detector.width / frame[1].shape[1]  # both cameras are the same model
+                new.append((k, frame[0], cv2.resize(frame[1], size, interpolation=cv2.INTER_AREA)))
+        return detect_frames(self.detector, new, scale)
 
     def ball_truth_b(self) -> None:
         return None

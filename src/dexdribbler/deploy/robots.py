@@ -21,6 +21,7 @@ import torch
 
 from dexdribbler.deploy.policy import RobotState
 from dexdribbler.perception.dataset import CAMERAS
+from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import Detection, MountedCamera
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import World, WorldCfg, quat_rotate_inverse
@@ -34,6 +35,18 @@ class CameraFrame:
     camera: int
     time_s: float
     detection: Detection | None
+
+
+def detect_frames(detector: BallDetector, new: list[tuple[int, float, np.ndarray]], scale: float) -> list[CameraFrame]:
+    """Camera frames from the new images ``(camera, time_s, image)`` of one control period, all
+    through the detector in one batch (both cameras' frames in one call cost about 0.85 of two
+    calls, ``bench deploy``); ``scale``: detector image size / camera image size (boxes come back
+    in camera pixels)."""
+    if not new:
+        return []
+    found = detector.detect(np.stack([image for _, _, image in new]))
+    return [CameraFrame(camera, t, None if f is None else Detection(f[0] / scale, f[1]))
+            for (camera, t, _), f in zip(new, found, strict=True)]  # fmt: skip
 
 
 class Robot(Protocol):

@@ -4,8 +4,8 @@ The runtime sees a :class:`~dexdribbler.deploy.robots.Robot`: ``read_state`` wai
 next state datagram (up to ``state_wait_s``; the watchdog decides what a late one means),
 ``send`` sends the joint targets and gains, ``frames`` returns the camera frames that arrived:
 the ball boxes the process sent, or, with rendered images, the detector's box on each new image
-(per-frame detector time is kept in ``detect_ms``). Everything crosses 127.0.0.1 or shared
-memory; nothing of the process's world is visible here.
+(the new frames of a period in one detector call, whose time is kept in ``detect_ms``).
+Everything crosses 127.0.0.1 or shared memory; nothing of the process's world is visible here.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from dexdribbler.deploy import wire
 from dexdribbler.deploy.policy import DeployError, RobotState
-from dexdribbler.deploy.robots import CameraFrame
+from dexdribbler.deploy.robots import CameraFrame, detect_frames
 from dexdribbler.deploy.sim_server import SimServerCfg, image_shape
 from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import Detection
@@ -129,16 +129,12 @@ class SimProcessRobot:
 
     def frames(self) -> list[CameraFrame]:
         out, self.boxes = self.boxes, []
-        for k, slot in enumerate(self.slots):
-            new = slot.read_new()
-            if new is None:
-                continue
+        new = [(k, *frame) for k, slot in enumerate(self.slots) if (frame := slot.read_new()) is not None]
+        if new:
             assert self.detector is not None
             t0 = time.perf_counter()
-            found = self.detector.detect(new[1][None])[0]
+            out += detect_frames(self.detector, new, self.image_scale)
             self.detect_ms.append((time.perf_counter() - t0) * 1e3)
-            box = None if found is None else Detection(found[0] / self.image_scale, found[1])
-            out.append(CameraFrame(k, new[0], box))
         return out
 
     def ball_truth_b(self) -> np.ndarray | None:
