@@ -25,13 +25,14 @@ from dexdribbler.deploy.sim_server import SimServerCfg, image_shape
 def test_datagrams_round_trip_and_strays_are_refused() -> None:
     rng = np.random.default_rng(0)
     p = wire.StatePacket(7, 1.25, rng.normal(size=12), rng.normal(size=12), np.array([1.0, 0, 0, 0]),
-                         rng.normal(size=3), np.array([0.4, -0.1, np.nan]))  # fmt: skip
+                         rng.normal(size=3), np.array([0.4, -0.1, np.nan]), np.arange(6.0))  # fmt: skip
     kind, q = wire.unpack(wire.pack_state(p))
     assert kind == "state" and q.seq == 7 and q.time_s == 1.25
     np.testing.assert_allclose(q.joint_pos_rad, p.joint_pos_rad, rtol=1e-6)  # float32 on the wire
     np.testing.assert_allclose(q.joint_vel_radps, p.joint_vel_radps, rtol=1e-6)
     np.testing.assert_allclose(q.gyro_radps, p.gyro_radps, rtol=1e-6)
     assert q.ball_truth_b[:2].tolist() == pytest.approx([0.4, -0.1]) and np.isnan(q.ball_truth_b[2])
+    assert q.truth_w.tolist() == list(range(6))
     kind, (seq, targets, kp, kd) = wire.unpack(wire.pack_command(3, np.arange(12.0), 20.0, np.full(12, 0.5)))
     assert kind == "command" and seq == 3 and targets.tolist() == list(range(12))
     assert kp.tolist() == [20.0] * 12 and kd.tolist() == [0.5] * 12
@@ -200,3 +201,27 @@ def test_the_deploy_benchmark_reports_loop_and_detector_times(capsys) -> None:
     assert out["period_with_two_frames_ms"] == pytest.approx(out["loop_ms_p99"] + out["detector_two_ms_p99"])
     assert out["detector_two_ms_p50"] > out["detector_ms_p50"]  # two frames cost more than one
     assert "| detector per frame (232 x 200 px" in capsys.readouterr().out
+
+
+def test_the_dribble_and_stop_verdict_of_a_log_is_eval_stops() -> None:
+    from dexdribbler.deploy.runtime import dribble_and_stop_verdict
+
+    dt, soft, steps = 0.02, 10, 500  # 10 s of policy: 5 s dribbling at 1 m/s, then the stop
+    t = np.arange(steps) * dt
+    base_x = np.minimum(t, 5.0)  # the robot walks 5 m, then stands
+    truth = np.zeros((soft + steps, 6))
+    truth[soft:, 0], truth[soft:, 3] = base_x, base_x + 0.3  # the ball 0.3 m ahead all the way
+    log = {"mode": np.array([0] * soft + [1] * steps), "truth_w": truth,
+           "quat_wxyz": np.tile([1.0, 0.0, 0.0, 0.0], (soft + steps, 1))}  # fmt: skip
+    good = dribble_and_stop_verdict(log, dt)
+    assert good["stop_success"] == 1.0 and good["ball_forward_m"] == pytest.approx(5.0, abs=0.03)
+    far = {**log, "truth_w": truth.copy()}
+    far["truth_w"][soft + 300 :, 3] += 0.4  # the ball 0.7 m away after 6 s
+    assert dribble_and_stop_verdict(far, dt)["stop_success"] == 0.0
+    fault = {**log, "mode": log["mode"].copy()}
+    fault["mode"][-5:] = 2  # a damping stop counts as a fall
+    assert dribble_and_stop_verdict(fault, dt)["stop_success"] == 0.0
+    standing = {**log, "truth_w": np.tile([0.0, 0.0, 0.0, 0.3, 0.0, 0.0], (soft + steps, 1))}
+    assert dribble_and_stop_verdict(standing, dt) == {"stop_success": 0.0, "ball_forward_m": 0.0,
+                                                      "max_ball_distance_m": pytest.approx(0.3)}  # fmt: skip
+    assert dribble_and_stop_verdict({**log, "truth_w": np.full_like(truth, np.nan)}, dt) == {}  # a real robot

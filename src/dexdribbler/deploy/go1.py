@@ -168,6 +168,9 @@ class Go1Robot:
     def ball_truth_b(self) -> None:
         return None
 
+    def truth_w(self) -> None:
+        return None
+
     def close(self) -> dict[str, float]:
         for camera in self.cameras:
             camera.close()

@@ -11,6 +11,8 @@ JSON string: policy, robot, rate, the run's summary). Fields, per step:
   that arrived that step, NaN otherwise; ``filter_x`` (4: position, velocity) and
   ``filter_p_diag`` (4): the Kalman filter after the step; ``ball_obs_b`` (3): what the policy
   saw; ``ball_lost`` (0/1); ``ball_truth_b`` (3): the true ball where known (sim), else NaN;
+  ``truth_w`` (6): the true base and ball positions in the simulator's world frame (NaN on a
+  robot);
 - ``command_w`` (2), ``step_obs`` (49), ``actions`` (12), ``estimate`` (the estimator's
   outputs), ``targets_sent_rad`` (12).
 
@@ -123,6 +125,9 @@ def replay(cfg: ReplayCfg) -> dict[str, float]:
 
         def ball_truth_b(self) -> np.ndarray:
             return a["ball_truth_b"][self.k]
+
+        def truth_w(self) -> np.ndarray:
+            return a["truth_w"][self.k]
 
         def read_state(self) -> RobotState:
             k = self.k

@@ -71,6 +71,11 @@ class Robot(Protocol):
         the log; None on a real robot."""
         ...
 
+    def truth_w(self) -> np.ndarray | None:
+        """(6,) the true base and ball positions (world frame) where known, for the log and the
+        dribble-and-stop verdict; None on a real robot."""
+        ...
+
     def close(self) -> dict[str, float]:
         """Stop talking to the robot; figures about the session (may be empty)."""
         ...
@@ -151,6 +156,10 @@ class SimRobot:
         """The ball's true position in the body frame (for logs and tests; not an input)."""
         w = self.world
         return quat_rotate_inverse(w.base_quat_w[0], w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
+
+    def truth_w(self) -> np.ndarray:
+        w = self.world
+        return torch.cat([w.base_pos_w[0], w.ball_pos_w[0]]).numpy().astype(np.float64)
 
     def frames(self) -> list[CameraFrame]:
         now, out = self.time_s, []

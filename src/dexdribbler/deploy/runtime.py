@@ -18,12 +18,14 @@ see ``deploy/commands.py``.
 
 from __future__ import annotations
 
+import math
 import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from dexdribbler.deploy.commands import SCRIPTS, JoystickCommand, KeyboardCommand, Schedule, read_command_file
 from dexdribbler.deploy.log import StepLog
@@ -184,7 +186,7 @@ class Runtime:
         t0 = time.perf_counter()
         now_s = self.robot.time_s
         frames = self.robot.frames()
-        truth_b = self.robot.ball_truth_b()
+        truth_b, truth_w = self.robot.ball_truth_b(), self.robot.truth_w()
         up_b = -projected_gravity(state.quat_wxyz)
         ball_b, lost = self._ball(frames, state, up_b)
         command_w = self.ball_loss.command(command_w)
@@ -211,6 +213,7 @@ class Runtime:
                 joint_vel_radps=state.joint_vel_radps, quat_wxyz=state.quat_wxyz, gyro_radps=state.gyro_radps,
                 step_obs=step_obs, actions=actions, targets_sent_rad=sent, command_w=command_w, ball_obs_b=ball_b,
                 ball_truth_b=np.full(3, np.nan) if truth_b is None else truth_b, ball_lost=float(lost),
+                truth_w=np.full(6, np.nan) if truth_w is None else truth_w,
                 filter_x=self.observer.filter.x, filter_p_diag=np.diag(self.observer.filter.P),
                 detections=_detections(frames), compute_ms=compute_ms, estimate=self.estimate)  # fmt: skip
         return mode
@@ -308,9 +311,34 @@ def run(cfg: DeployCfg) -> dict[str, float]:
         source.close()
         summary = log.summary()
         summary["stop_reason"] = runtime.watchdog.reason or ""
+        if cfg.script == "dribble-and-stop" and cfg.command_file is None and not (cfg.keyboard or cfg.joystick):
+            summary.update(dribble_and_stop_verdict(log.arrays(), runtime.dt_s))
         summary.update({f"robot_{k}": float(v) for k, v in robot.close().items()})
         log.write(log_path, summary)
     return summary
+
+
+def dribble_and_stop_verdict(a: dict[str, np.ndarray], dt_s: float) -> dict[str, float]:
+    """The ``eval stop`` verdict of a ``--script dribble-and-stop`` run from its log, where the
+    robot knows the truth (sim): success (ball within 0.5 m throughout, no damping stop, the ball
+    carried at least half the commanded 5 m before the stop) and the ball's forward distance;
+    empty when the run is too short or the truth unknown."""
+    from dexdribbler.eval.experiments import stop_verdict
+    from dexdribbler.sim.world import yaw_from_quat
+
+    policy = np.flatnonzero(a["mode"] >= 1)
+    (t_stop, _, _), (t_go, speed, _) = SCRIPTS["dribble-and-stop"][1], SCRIPTS["dribble-and-stop"][0]
+    switch = round((t_stop - t_go) / dt_s)
+    if len(policy) <= switch or not np.isfinite(a["truth_w"][policy]).all():
+        return {}
+    truth = a["truth_w"][policy]
+    yaw = float(yaw_from_quat(torch.as_tensor(a["quat_wxyz"][policy[0]])[None])[0])
+    heading = np.array([[math.cos(yaw), math.sin(yaw)]])
+    stopped = np.array([(a["mode"][policy] == 2).any()])
+    success, distance, travelled = stop_verdict(truth[:, None, 3:5], truth[:, None, 0:2], heading, switch, stopped,
+                                                speed * (t_stop - t_go))  # fmt: skip
+    return {"stop_success": float(success[0]), "ball_forward_m": float(travelled[0]),
+            "max_ball_distance_m": float(distance.max())}  # fmt: skip
 
 
 def main(cfg: DeployCfg) -> dict[str, float]:
@@ -318,6 +346,9 @@ def main(cfg: DeployCfg) -> dict[str, float]:
     print(f"wrote {cfg.log}: {summary['steps']:.0f} steps, loop compute p50 {summary['compute_ms_p50']:.2f} ms, "
           f"p99 {summary['compute_ms_p99']:.2f} ms; ball observed-vs-true RMSE {summary['ball_rmse_m']:.3f} m"
           + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else ""))  # fmt: skip
+    if "stop_success" in summary:
+        print(f"dribble-and-stop (eval stop's rule): {'success' if summary['stop_success'] else 'no success'}, "
+              f"ball carried {summary['ball_forward_m']:.2f} m, at most {summary['max_ball_distance_m']:.2f} m away")  # fmt: skip
     if summary["stop_reason"] == "Ctrl-C":
         raise SystemExit(130)
     return summary

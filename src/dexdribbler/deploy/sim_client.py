@@ -140,6 +140,9 @@ class SimProcessRobot:
     def ball_truth_b(self) -> np.ndarray | None:
         return None if self.state is None else self.state.ball_truth_b
 
+    def truth_w(self) -> np.ndarray | None:
+        return None if self.state is None else self.state.truth_w
+
     def close(self) -> dict[str, float]:
         """Stop the process; its summary (steps, achieved real-time factor) when it gave one."""
         summary: dict[str, float] = {}

@@ -139,7 +139,7 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
             state = robot.read_state()
             sock.sendto(wire.pack_state(wire.StatePacket(seq, state.time_s, state.joint_pos_rad,
                                                          state.joint_vel_radps, state.quat_wxyz, state.gyro_radps,
-                                                         robot.ball_truth_b())), client)  # fmt: skip
+                                                         robot.ball_truth_b(), robot.truth_w())), client)  # fmt: skip
             seq += 1
             if command is not None:
                 for frame in robot.frames():

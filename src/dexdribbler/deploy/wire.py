@@ -6,7 +6,8 @@ interface, float64 time stamps in the robot's clock, seconds):
 
 ==========  ======================================================================================
 ``STATE``   ``b"DXS1"``, seq u32, time_s f64, q (12) rad, dq (12) rad/s, quat wxyz (4), gyro body
-            rad/s (3), true ball position body frame m (3; NaN where the robot does not know it)
+            rad/s (3), true ball position body frame m (3), true base and ball positions world
+            frame m (6) (the last two NaN where the robot does not know them)
 ``COMMAND`` ``b"DXC1"``, seq u32, q* (12) rad, kp (12) N m/rad, kd (12) N m s/rad
 ``BOX``     ``b"DXB1"``, camera u8, has_box u8, time_s f64, box x0 y0 x1 y1 (4) px, confidence
 ``QUIT``    ``b"DXQ1"``: the robot process stops
@@ -27,7 +28,7 @@ from multiprocessing import resource_tracker, shared_memory
 import numpy as np
 
 JOINTS = 12
-STATE = struct.Struct(f"<4sId{JOINTS}f{JOINTS}f4f3f3f")
+STATE = struct.Struct(f"<4sId{JOINTS}f{JOINTS}f4f3f3f6f")
 COMMAND = struct.Struct(f"<4sI{JOINTS}f{JOINTS}f{JOINTS}f")
 BOX = struct.Struct("<4sBBd5f")
 QUIT = b"DXQ1"
@@ -44,11 +45,12 @@ class StatePacket:
     quat_wxyz: np.ndarray
     gyro_radps: np.ndarray
     ball_truth_b: np.ndarray
+    truth_w: np.ndarray  # (6,) base xyz, ball xyz
 
 
 def pack_state(p: StatePacket) -> bytes:
     return STATE.pack(b"DXS1", p.seq, p.time_s, *p.joint_pos_rad, *p.joint_vel_radps, *p.quat_wxyz, *p.gyro_radps,
-                      *p.ball_truth_b)  # fmt: skip
+                      *p.ball_truth_b, *p.truth_w)  # fmt: skip
 
 
 def pack_command(seq: int, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> bytes:
@@ -71,7 +73,7 @@ def unpack(datagram: bytes) -> tuple[str, object]:
         a = np.asarray(v[3:], dtype=np.float64)
         n = JOINTS
         return "state", StatePacket(v[1], v[2], a[:n], a[n : 2 * n], a[2 * n : 2 * n + 4], a[2 * n + 4 : 2 * n + 7],
-                                    a[2 * n + 7 :])  # fmt: skip
+                                    a[2 * n + 7 : 2 * n + 10], a[2 * n + 10 :])  # fmt: skip
     if magic == b"DXC1" and len(datagram) == COMMAND.size:
         v = COMMAND.unpack(datagram)
         a = np.asarray(v[2:], dtype=np.float64)

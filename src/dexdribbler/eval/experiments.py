@@ -107,6 +107,20 @@ def run_circle(spec: PolicySpec, drag: float, num_runs: int, seed: int, laps: fl
     }
 
 
+def stop_verdict(
+    ball_pos_w: np.ndarray, base_pos_w: np.ndarray, heading_w: np.ndarray, switch: int, fallen: np.ndarray,
+    commanded_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The dribble-and-stop success of each run (module docstring): ``(success, distance,
+    travelled)`` from the horizontal ball and base positions (T, N, 2), the command's direction
+    (N, 2), the step of the zero command, whether each run fell (N,) and the commanded distance
+    (m); distance (T, N) robot-ball, travelled (N,) the ball's forward distance at the switch."""
+    distance = np.linalg.norm(ball_pos_w - base_pos_w, axis=-1)
+    travelled = ((ball_pos_w[switch] - ball_pos_w[0]) * heading_w).sum(axis=-1)
+    success = (distance.max(axis=0) <= 0.5) & ~fallen & (travelled >= 0.5 * commanded_m)
+    return success, distance, travelled
+
+
 def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s: float = 5.0,
              settle_s: float = 5.0, speed_mps: float = 1.0, initial_ball_speed_mps: float = 0.0,
              ) -> dict[str, object]:  # fmt: skip
@@ -121,11 +135,9 @@ def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s
     out = rollout(env, policy, lambda t: forward if t < switch else torch.zeros_like(forward),
                   round(duration / env.dt_s), f"stop {terrain}")  # fmt: skip
     env.close()
-    distance = np.linalg.norm(out.ball_pos_w - out.base_pos_w, axis=-1)
-    travelled = ((out.ball_pos_w[switch] - out.ball_pos_w[0]) * heading.numpy()).sum(axis=-1)
+    success, distance, travelled = stop_verdict(out.ball_pos_w, out.base_pos_w, heading.numpy(), switch,
+                                                out.fallen.any(axis=0), speed_mps * dribble_s)  # fmt: skip
     walked = ((out.base_pos_w[switch] - out.base_pos_w[0]) * heading.numpy()).sum(axis=-1)  # robot, forward
-    dribbled = travelled >= 0.5 * speed_mps * dribble_s
-    success = (distance.max(axis=0) <= 0.5) & ~out.fallen.any(axis=0) & dribbled
     speed = np.linalg.norm(out.ball_vel_w, axis=-1)[switch:]
     stopped = speed < 0.1
     # first step after the switch from which the ball stays below 0.1 m/s
