@@ -347,8 +347,9 @@ def main(cfg: DeployCfg) -> dict[str, float]:
           f"p99 {summary['compute_ms_p99']:.2f} ms; ball observed-vs-true RMSE {summary['ball_rmse_m']:.3f} m"
           + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else ""))  # fmt: skip
     if "stop_success" in summary:
-        print(f"dribble-and-stop (eval stop's rule): {'success' if summary['stop_success'] else 'no success'}, "
-              f"ball carried {summary['ball_forward_m']:.2f} m, at most {summary['max_ball_distance_m']:.2f} m away")  # fmt: skip
+        verdict = "success" if summary["stop_success"] else "no success"
+        print(f"dribble-and-stop (eval stop's rule): {verdict}, ball carried {summary['ball_forward_m']:.2f} m, "
+              f"at most {summary['max_ball_distance_m']:.2f} m away")  # fmt: skip
     if summary["stop_reason"] == "Ctrl-C":
         raise SystemExit(130)
     return summary
