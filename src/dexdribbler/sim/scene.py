@@ -74,6 +74,9 @@ def build_scene_xml(robot: RobotSpec, terrain: Terrain, ball: BallCfg, physics: 
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "headlight", diffuse="0.6 0.6 0.6", ambient="0.3 0.3 0.3", specular="0 0 0")
     ET.SubElement(visual, "global", offwidth="1280", offheight="960")
+    # a 1024 px shadow map instead of MuJoCo's 4096: half the time of a software-OpenGL view (37 vs 73 ms
+    # at 128 px) for 0.04 grey levels of mean pixel difference (docs/deployment.md)
+    ET.SubElement(visual, "quality", shadowsize="1024")
     robot_root = robot.mjcf()
     for child in robot_root.findall("default"):
         root.append(child)
