@@ -76,3 +76,63 @@ def test_a_command_through_the_sdk_reaches_a_stand_in_on_loopback() -> None:
     for i in range(12):
         state.motorState[i].q = 0.05 * i
     np.testing.assert_allclose(state_from_low(state, motors, 0.0).joint_pos_rad, 0.05 * np.arange(12), atol=1e-6)
+
+
+def _crc32_core(words: tuple[int, ...]) -> int:
+    """Unitree's CRC (CRC-32, polynomial 0x04C11DB7, MSB first, over 32-bit words, no final xor)."""
+    crc = 0xFFFFFFFF
+    for data in words:
+        for bit in range(31, -1, -1):
+            crc = ((crc << 1) & 0xFFFFFFFF) ^ 0x04C11DB7 if crc & 0x80000000 else (crc << 1) & 0xFFFFFFFF
+            if data >> bit & 1:
+                crc ^= 0x04C11DB7
+    return crc
+
+
+def _low_state_datagram(q: np.ndarray, dq: np.ndarray, quat: np.ndarray, gyro: np.ndarray, size: int = 800) -> bytes:
+    """A LowState datagram as the SDK reads it (offsets measured on its 3.8 wheel): head, IMU
+    quaternion at 22 and gyroscope at 38, motor i's mode/q/dq at 75 + 32 i, the CRC last."""
+    body = bytearray(size)
+    body[:3] = bytes([0xFE, 0xEF, LOWLEVEL])
+    struct.pack_into("<4f3f", body, 22, *quat, *gyro)
+    for i in range(12):
+        struct.pack_into("<Bff", body, 75 + 32 * i, SERVO_MODE, q[i], dq[i])
+    words = struct.unpack(f"<{size // 4 - 1}I", bytes(body[: (size // 4 - 1) * 4]))
+    struct.pack_into("<I", body, size - 4, _crc32_core(words))
+    return bytes(body)
+
+
+def test_the_go1_robot_talks_to_a_stand_in_on_loopback_both_ways(tmp_path) -> None:
+    pytest.importorskip("unitree_legged_sdk.robot_interface", reason="the go1 extra is not installed")
+    import time
+
+    from dexdribbler.deploy.go1 import Go1Robot
+    from dexdribbler.perception.detector import BallDetector, BallNet
+
+    stand_in = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stand_in.bind(("127.0.0.1", 0))
+    stand_in.settimeout(5.0)
+    free = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    free.bind(("127.0.0.1", 0))
+    local_port = free.getsockname()[1]
+    free.close()
+    names = get_robot("go1").joint_names
+    robot = Go1Robot(names, BallDetector(BallNet(width=8), (232, 200)), cameras=(),
+                     address=("127.0.0.1", stand_in.getsockname()[1]), local_port=local_port)  # fmt: skip
+    targets = np.linspace(-0.3, 0.3, 12)
+    robot.send(targets, np.full(12, 20.0), np.full(12, 0.5))
+    command, sdk_address = stand_in.recvfrom(4096)
+    sent = [struct.unpack_from("<Bf", command, 22 + 27 * i)[1] for i in range(12)]
+    np.testing.assert_allclose(sent, targets, atol=1e-6)  # the robot side gets the targets in motor order
+    q, dq = np.linspace(0.1, 1.2, 12), np.linspace(-1.0, 1.0, 12)
+    quat, gyro = np.array([0.9, 0.1, -0.2, 0.3]), np.array([0.25, -0.5, 0.75])
+    stand_in.sendto(_low_state_datagram(q, dq, quat, gyro), sdk_address)
+    time.sleep(0.05)
+    state = robot.read_state()
+    robot.close()
+    stand_in.close()
+    np.testing.assert_allclose(state.joint_pos_rad, q, atol=1e-6)
+    np.testing.assert_allclose(state.joint_vel_radps, dq, atol=1e-6)
+    np.testing.assert_allclose(state.quat_wxyz, quat, atol=1e-6)
+    np.testing.assert_allclose(state.gyro_radps, gyro, atol=1e-6)
+    assert robot.frames() == [] and robot.truth_w() is None  # no cameras here; a real robot knows no truth
