@@ -7,7 +7,7 @@
 2. 64 Go1s with the whole DR table (pushes and ball events off) holding the default pose:
    base drift between 2 s and 10 s per foot restitution, over the robots still upright at
    10 s (a robot whose sampled CoM lies outside its support tips over: a fall, not a skate)
-   and over all.
+   and over all; then why they tip: the same 64 with the CoM row off, and with stiffer PD gains.
 3. A ball rolled at 1 m/s: relative speed error against exp(-C_D t) over 2 s, per C_D and
    ball mass, and the largest slip of the contact point.
 """
@@ -73,6 +73,19 @@ def main() -> None:
             f"| {e} | {(~upright).sum()} of 64 | {np.median(u):.1f} | {np.percentile(u, 95):.1f} | {u.max():.1f} "
             f"| {np.percentile(d, 95):.1f} |"
         )
+    print("\n| the same 64, all DR rows but | tipped over | all: drift p95 (mm) |")
+    print("|---|---|---|")
+    variants = {
+        "CoM displacement 0": {"com_displacement_m": (0.0, 0.0)},
+        "PD gains x1": {"motor_stiffness_scale": (1.0, 1.0), "motor_damping_scale": (1.0, 1.0)},
+        "PD gains x2": {"motor_stiffness_scale": (2.0, 2.0), "motor_damping_scale": (2.0, 2.0)},
+        "PD gains x4": {"motor_stiffness_scale": (4.0, 4.0), "motor_damping_scale": (4.0, 4.0)},
+    }
+    for name, rows in variants.items():
+        world = World(WorldCfg(randomization=DomainRandCfg(**NO_EVENTS, **rows)), 64, seed=0)
+        m = standing(world)
+        upright = (world.projected_gravity_b[:, 2] < -0.5).numpy()
+        print(f"| {name} | {(~upright).sum()} of 64 | {np.percentile(m['drift_mm'], 95):.1f} |")
     print("\n| C_D | ball mass (kg) | speed at 2 s | exp(-2 C_D) | worst error over 2 s | largest contact slip (m/s) |")
     print("|---|---|---|---|---|---|")
     drags, masses = (a.ravel() for a in np.meshgrid([-0.1, 0.0, 0.25, 0.5], [0.2, 0.3, 0.4], indexing="ij"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ from tensordict import TensorDict
 from dexdribbler.learning.checkpoint import load_checkpoint
 from dexdribbler.learning.runner import Trainer
 from dexdribbler.learning.transfer import column_map
-from tests.learning.helpers import tiny_cfg
+from tests.learning.helpers import SMALL_MODEL, tiny_cfg
 
 
 def test_the_ball_command_takes_the_columns_of_the_body_velocity_command() -> None:
@@ -33,17 +34,34 @@ def test_the_column_map_pairs_named_blocks_at_every_history_step() -> None:
     ]
 
 
-@pytest.mark.parametrize("method", ["dexdribbler", "dribblebot"])
+def _current_locomotion_run(tmp_path: Path) -> Path:
+    trainer = Trainer(tiny_cfg(tmp_path, task="locomotion", run_name="cur", model=CURRENT_MODEL), quiet=True)
+    trainer.learn()
+    trainer.close()
+    return trainer.run_dir / "last.pt"
+
+
+CURRENT_MODEL = replace(SMALL_MODEL, actor_input="current")
+
+
+@pytest.mark.parametrize(
+    ("method", "actor_input"), [("dexdribbler", "history"), ("dribblebot", "history"), ("dexdribbler", "current")]
+)
 def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
-    tmp_path: Path, locomotion_run: Path, method: str
+    tmp_path: Path, locomotion_run: Path, method: str, actor_input: str
 ) -> None:
+    model = SMALL_MODEL if actor_input == "history" else CURRENT_MODEL
+    if actor_input == "current":
+        locomotion_run = _current_locomotion_run(tmp_path)
     state = load_checkpoint(locomotion_run)
     new = Trainer(
-        tiny_cfg(tmp_path, method=method, init=str(locomotion_run), iterations=1, precision="fp32"), quiet=True
+        tiny_cfg(tmp_path, method=method, init=str(locomotion_run), iterations=1, precision="fp32", model=model),
+        quiet=True,
     )
     old_cfg = tiny_cfg(
-        tmp_path, task="locomotion", resume=str(locomotion_run), iterations=3, run_name="o", precision="fp32"
-    )
+        tmp_path, task="locomotion", resume=str(locomotion_run), iterations=3, run_name="o", precision="fp32",
+        model=model,
+    )  # fmt: skip
     old = Trainer(old_cfg, quiet=True)
     new_actor, old_actor = new.alg.actor.eval(), old.alg.actor.eval()
     steps = 25
@@ -75,7 +93,13 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
     cols = new.alg.new_input_columns
     weight = new_actor.mlp[0].weight
     assert (weight[:, cols] == 0).all() and (weight.abs().sum(dim=0) == 0).sum() == len(cols)
-    assert len(cols) == 3 * steps + (weight.shape[1] - steps * new.env.step_obs_dim - 7)
+    read = steps if actor_input == "history" else 1  # history steps the actor's first layer reads
+    assert len(cols) == 3 * read + (weight.shape[1] - read * new.env.step_obs_dim - 7)
     assert state["iteration"] == 2
     new.close()
     old.close()
+
+
+def test_a_warm_start_across_actor_inputs_is_refused_with_both_names(tmp_path: Path, locomotion_run: Path) -> None:
+    with pytest.raises(ValueError, match=r"actor-input current: the source's actor reads --model\.actor-input history"):
+        Trainer(tiny_cfg(tmp_path, init=str(locomotion_run), model=CURRENT_MODEL), quiet=True)

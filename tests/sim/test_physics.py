@@ -84,14 +84,43 @@ def test_every_field_after_dr_writes_equals_a_fresh_compile_and_so_do_trajectori
     world.close()
 
 
-def test_derived_fields_follow_the_mass_writes_on_warp() -> None:
+# MuJoCo fields that MuJoCo Warp does not hold per world, each with the reason it may differ
+WARP_UNBATCHED = {"dof_length": "read only by MuJoCo Warp's sleep feature, which the scene leaves off"}
+
+
+def test_every_field_of_each_warp_world_equals_a_fresh_compile() -> None:
     pytest.importorskip("mujoco_warp", reason="the warp extra is not installed")
     cpu, gpu = _extreme_world(), _extreme_world("warp")
-    for name in ("body_subtreemass", "body_invweight0", "dof_invweight0"):
-        for env in range(cpu.num_envs):
-            expected = cpu.backend.get_model_field(name, env)
-            np.testing.assert_allclose(gpu.backend.get_model_field(name, env), expected, rtol=2e-5, err_msg=name)
-        assert not np.allclose(cpu.backend.get_model_field(name, 0), cpu.backend.get_model_field(name, 1)), name
+    model, checked = gpu.backend.m, set()
+    fresh = [_compiled_from_scratch(cpu, env) for env in range(cpu.num_envs)]
+    for name in _float_fields(fresh[0]):
+        if name in WARP_UNBATCHED or not hasattr(getattr(model, name, None), "numpy"):
+            continue  # (dof_M0 and the renderer's bvh_aabb are not part of MuJoCo Warp's model)
+        values = getattr(model, name).numpy()
+        for env, expected in enumerate(getattr(f, name) for f in fresh):
+            row = values[env] if values.shape[0] == gpu.num_envs and values[0].size == expected.size else values
+            got = np.asarray(row, dtype=np.float64).reshape(expected.shape)
+            np.testing.assert_allclose(got, expected, rtol=2e-5, atol=1e-6, err_msg=f"{name}, env {env}")
+        checked.add(name)
+    # the check is not vacuous: the mass-derived fields are among those compared, and they differ per env
+    for name in ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0", "cam_poscom0"):
+        assert name in checked
+        assert not np.allclose(getattr(fresh[0], name), getattr(fresh[1], name)), name
+    assert len(checked) > 100
+    # and 1 s of the same PD sinusoid from the same state: each world against its fresh compile
+    datas = [mujoco.MjData(f) for f in fresh]
+    for env, data in enumerate(datas):
+        data.qpos[:] = cpu.backend.qpos[env].numpy()
+    gpu.backend.set_state(torch.arange(gpu.num_envs), cpu.backend.qpos.clone(), torch.zeros_like(cpu.backend.qvel))
+    substeps = round(gpu.control_dt_s / fresh[0].opt.timestep)
+    for step in range(50):
+        target = np.asarray(gpu.robot.default_joint_pos_rad) + 0.3 * np.sin(0.2 * step + np.arange(12))
+        for f, data in zip(fresh, datas, strict=True):
+            data.ctrl[:] = target
+            mujoco.mj_step(f, data, nstep=substeps)
+        gpu.backend.step(torch.as_tensor(np.tile(target, (gpu.num_envs, 1)), dtype=torch.float32), substeps)
+    expected = np.stack([d.qpos for d in datas])
+    np.testing.assert_allclose(gpu.backend.qpos.cpu().numpy(), expected, atol=1e-3)  # 5e-5 measured
 
 
 def _roll_drag_table(backend: str) -> None:
@@ -166,6 +195,28 @@ def test_restitution_does_not_make_a_standing_robot_skate(restitution: float) ->
     assert np.percentile(motion["drift_m"][upright], 95) <= 0.050
     assert np.median(motion["slide_m"][upright]) <= 0.010
     assert motion["ball_m"].max() <= 0.002
+
+
+@pytest.mark.parametrize("restitution", [0.0, 2.0])
+def test_with_the_com_row_off_every_robot_of_the_dr_table_stands_still(restitution: float) -> None:
+    # the whole table but the CoM displacement: nobody tips, and the criterion holds over all 64
+    cfg = DomainRandCfg(
+        foot_restitution=(restitution,) * 2, ball_restitution=(min(restitution, 1.0),) * 2,
+        com_displacement_m=(0.0, 0.0), **NO_EVENTS,
+    )  # fmt: skip
+    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=2)
+    motion = _standing(world, seconds=10.0)
+    assert bool((world.projected_gravity_b[:, 2] < -0.5).all())
+    assert np.percentile(motion["drift_m"], 95) <= 0.050
+
+
+def test_robots_that_tip_under_the_com_row_are_held_by_stiffer_gains() -> None:
+    # the tipping is the kp = 20 N m/rad legs yielding under an off-centre load, not the contacts
+    cfg = DomainRandCfg(motor_stiffness_scale=(4.0, 4.0), motor_damping_scale=(4.0, 4.0), **NO_EVENTS)
+    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=2)
+    motion = _standing(world, seconds=10.0)
+    assert bool((world.projected_gravity_b[:, 2] < -0.5).all())
+    assert np.percentile(motion["drift_m"], 95) <= 0.050
 
 
 def _drop(world: World, height_m: float) -> float:

@@ -5,7 +5,8 @@ observation (``tasks/locomotion.py``) and the body-state targets of their estima
 input and output is matched by *name* through the two observation layouts:
 
 - each linear layer that reads an observation group (the actor's and the estimator's first
-  layers over the history, the critic's first layer) takes P's weight columns for the
+  layers over the history, or the actor's over the newest step with ``--model.actor-input
+  current``, which P must share; the critic's first layer) takes P's weight columns for the
   blocks both layouts name with the same width, at every history step, and the ball-velocity
   command (yaw frame) takes those of P's body-velocity command (vx, vy) (:data:`ALIASES`);
   columns P did not have (the ball terms) start at **zero weight**, so the new inputs do not
@@ -89,13 +90,24 @@ def transfer_actor(
     old_step = old_state["obs_normalizer._mean"].shape[-1] // steps
     history = column_map(new_layout["policy_step"], old_layout["policy_step"], steps, actor.step_obs_dim, old_step)
     targets = column_map(new_layout["estimator"], old_layout["estimator"])
-    obs_dim, old_obs_dim = actor.obs_dim, old_state["obs_normalizer._mean"].shape[-1]
-    if actor.actor_input != "history":
-        raise ValueError("warm starts need --model.actor-input history (the layout of both actors)")
+    old_obs_dim = old_state["obs_normalizer._mean"].shape[-1]
+    old_targets = old_state["target_normalizer._mean"].shape[-1]
+    old_input = "history" if old_state["mlp.0.weight"].shape[1] - old_targets == old_obs_dim else "current"
+    if actor.actor_input != old_input:
+        raise ValueError(
+            f"--model.actor-input {actor.actor_input}: the source's actor reads --model.actor-input "
+            f"{old_input}; a warm start needs the same"
+        )
     _copy_normalizer(state, old_state, "obs_normalizer.", history)
     _copy_normalizer(state, old_state, "target_normalizer.", targets)
-    # actor input: [history, z]
-    latent = history + [(obs_dim + n, old_obs_dim + o) for n, o in targets]
+    # actor input: [history, z] or [the newest step, z]
+    if old_input == "history":
+        obs_pairs, width, old_width = history, actor.obs_dim, old_obs_dim
+    else:
+        first, old_first = (steps - 1) * actor.step_obs_dim, (steps - 1) * old_step
+        obs_pairs = [(n - first, o - old_first) for n, o in history if n >= first]
+        width, old_width = actor.step_obs_dim, old_step
+    latent = obs_pairs + [(width + n, old_width + o) for n, o in targets]
     _copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], latent, 0.0)
     _copy_columns(state["estimator.0.weight"], old_state["estimator.0.weight"], history, 0.0)
     last = max(int(k.split(".")[1]) for k in state if k.startswith("estimator.") and k.endswith(".weight"))

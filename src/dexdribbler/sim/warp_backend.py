@@ -53,8 +53,17 @@ RANDOMIZED_FIELDS: tuple[str, ...] = (
 )
 """Model fields with one row per world (everything ``DomainRandomizer`` writes)."""
 
-DERIVED_FIELDS: tuple[str, ...] = ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0")
-"""Fields ``mujoco_warp.set_const`` derives from the mass fields: one row per world too."""
+DERIVED_FIELDS: tuple[str, ...] = (
+    "body_subtreemass",
+    "body_invweight0",
+    "dof_invweight0",
+    "actuator_acc0",
+    "cam_poscom0",
+    "light_poscom0",
+)
+"""Fields ``mujoco_warp.set_const`` derives from the mass fields: one row per world too. (Of
+MuJoCo's other derived fields, ``dof_length`` is unbatched in MuJoCo Warp and read only by its
+sleep feature, off here; ``dof_M0`` does not exist there.)"""
 
 FATAL_OVERFLOWS = int(
     mjw.OverflowType.NEFC
