@@ -76,6 +76,9 @@ class PPOCfg:
         max_grad_norm: gradient clipping (1.0).
         use_clipped_value_loss: clip the value loss (released: yes).
         estimator_loss_coef: weight of the estimator MSE in the same gradient step.
+        symmetry_augmentation: learn from every mini-batch sample also mirrored left-right
+            (rsl-rl's symmetry extension, ``learning/symmetry.py``; not in the released code).
+        mirror_loss_coef: weight of the mirror loss |pi(mirror o) - mirror pi(o)|^2 (0: off).
     """
 
     num_steps_per_env: int = 24
@@ -92,6 +95,8 @@ class PPOCfg:
     max_grad_norm: float = 1.0
     use_clipped_value_loss: bool = True
     estimator_loss_coef: float = 1.0
+    symmetry_augmentation: bool = False
+    mirror_loss_coef: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches"):
@@ -103,7 +108,7 @@ class PPOCfg:
         for name in ("gamma", "lam"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"--ppo.{name} must be in [0, 1], got {getattr(self, name)}")
-        for name in ("value_loss_coef", "entropy_coef", "estimator_loss_coef"):
+        for name in ("value_loss_coef", "entropy_coef", "estimator_loss_coef", "mirror_loss_coef"):
             if getattr(self, name) < 0:
                 raise ValueError(f"--ppo.{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
 

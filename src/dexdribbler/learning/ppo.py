@@ -97,7 +97,7 @@ class EstimatorPPO(PPO):
         if self.actor.is_recurrent or self.critic.is_recurrent:
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
-        updates = 0
+        updates, mirror_error = 0, float("nan")
         if self.previous_update_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
             self.learning_rate = self.MIN_LEARNING_RATE
             for group in self.optimizer.param_groups:
@@ -107,14 +107,17 @@ class EstimatorPPO(PPO):
             self._refresh_old_policy()
         head = [p for name, p in self.actor.named_parameters() if "estimator." not in name]  # policy MLP, std
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
+            n = batch.observations.batch_size[0]
             if self.normalize_advantage_per_mini_batch:
                 with torch.no_grad():
                     batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+            if self.symmetry:  # [recorded; mirrored] samples, the mirrored ones with the recorded ratios' targets
+                self.symmetry.augment_batch(batch, n)
             self.actor(batch.observations, stochastic_output=True)
             log_prob = self.actor.get_output_log_prob(batch.actions)  # type: ignore[arg-type]
             values = self.critic(batch.observations)
-            params = self.actor.output_distribution_params
-            entropy = self.actor.output_entropy
+            params = tuple(p[:n] for p in self.actor.output_distribution_params)  # KL on the recorded samples
+            entropy = self.actor.output_entropy[:n]
             kl_mean = torch.zeros(())
             with torch.no_grad():
                 kl_mean = self.actor.get_kl_divergence(batch.old_distribution_params, params).mean()  # type: ignore[arg-type]
@@ -137,6 +140,13 @@ class EstimatorPPO(PPO):
                 - self.entropy_coef * entropy.mean()
                 + self.estimator_loss_coef * estimator_loss
             )
+            if self.symmetry and self.symmetry.use_mirror_loss:
+                mirror_loss = self.symmetry.compute_loss(self.actor, batch, n)
+                loss = loss + self.symmetry.mirror_loss_coeff * mirror_loss
+                sums["symmetry"] += mirror_loss.item()
+            elif self.symmetry and updates == 0:  # logged only, on the first mini-batch of each update
+                with torch.no_grad():
+                    mirror_error = self.symmetry.compute_loss(self.actor, batch, n).item()
             self.optimizer.zero_grad()
             loss.backward()
             if self.is_multi_gpu:
@@ -168,4 +178,7 @@ class EstimatorPPO(PPO):
         self.actor.update_normalization(obs)  # type: ignore[arg-type]
         self.critic.update_normalization(obs)  # type: ignore[arg-type]
         self.storage.clear()
-        return {k: v / max(updates, 1) for k, v in sums.items()}
+        means = {k: v / max(updates, 1) for k, v in sums.items()}
+        if self.symmetry and not self.symmetry.use_mirror_loss:
+            means["symmetry"] = mirror_error
+        return means

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from rsl_rl.extensions import Symmetry
 from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 
@@ -37,6 +38,7 @@ from dexdribbler.learning.ppo import EstimatorPPO
 from dexdribbler.learning.precision import autocast_bodies, resolve_precision
 from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
 from dexdribbler.learning.run_folder import RunLock, prepare_run_dir
+from dexdribbler.learning.symmetry import MirrorAugmentation, check_symmetric_ranges
 from dexdribbler.learning.transfer import warm_start
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
@@ -91,6 +93,13 @@ def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | 
         device=cfg.device, multi_gpu_cfg=multi_gpu, estimator_loss_coef=p.estimator_loss_coef,
     )  # fmt: skip
     alg.estimator_slices = estimator_groups(env.observation_layout()["estimator"])
+    if p.symmetry_augmentation or p.mirror_loss_coef > 0:
+        check_symmetric_ranges(env.world.randomizer.cfg)
+        widths = {group: value.shape[-1] for group, value in obs.items()}
+        alg.symmetry = Symmetry(
+            env, MirrorAugmentation(env.observation_layout(), widths), use_data_augmentation=p.symmetry_augmentation,
+            use_mirror_loss=p.mirror_loss_coef > 0, mirror_loss_coeff=p.mirror_loss_coef,
+        )  # fmt: skip
     return alg
 
 

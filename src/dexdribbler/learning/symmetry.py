@@ -1,0 +1,160 @@
+"""Left-right mirror symmetry of the Go1 tasks, for rsl-rl's symmetry extension (``--ppo.symmetry``).
+
+Reflecting the world in its x-z plane maps every state of the locomotion and dribbling tasks to
+another state of the same task with the mirrored reward: y components and yaw angles change
+sign, the left and right legs swap (Mittal et al., "Symmetry Considerations for Learning Task
+Symmetric Robot Policies", ICRA 2024). Per observation block, by name:
+
+- polar vectors (projected gravity, base and ball velocities and positions, CoM offset):
+  (x, y, z) -> (x, -y, z);
+- axial vectors (angular velocity): (x, y, z) -> (-x, y, -z); yaw, yaw rate: -psi;
+- joints (FR, FL, RR, RL legs of (hip, thigh, calf)): FR <-> FL, RR <-> RL, the hip
+  (abduction) angle negated: positions, velocities, actions, calibration offsets; per-joint
+  scales (motor stiffness and damping) only swapped;
+- feet (FR, FL, RR, RL): swapped likewise (friction, restitution, the gait clock: the
+  mirrored trot is the same trot half a period on);
+- scalars (height, payload, ball mass, restitution and drag) unchanged.
+
+``rsl_rl.extensions.Symmetry`` calls :class:`MirrorAugmentation` on each mini-batch: with data
+augmentation every sample is learned from twice (as recorded and mirrored), which makes the
+policy turn and side-step alike to either side; the mirror loss penalises
+|pi(mirror o) - mirror pi(o)|^2. A block without a rule is refused when the run starts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDict
+
+Rule = Callable[[torch.Tensor], torch.Tensor]
+
+LEG_SWAP = (3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8)
+"""Joint order FR, FL, RR, RL x (hip, thigh, calf) -> the mirrored joint of each slot."""
+HIP_SIGN = (-1.0, 1.0, 1.0) * 4
+"""The hip (abduction) angle changes sign under the reflection, thigh and calf do not."""
+FOOT_SWAP = (1, 0, 3, 2)
+"""Foot order FR, FL, RR, RL -> the mirrored foot of each slot."""
+
+
+def _signs(*signs: float) -> Rule:
+    return lambda x: x * x.new_tensor(signs).repeat(x.shape[-1] // len(signs))
+
+
+def _joints(x: torch.Tensor) -> torch.Tensor:
+    return x[..., list(LEG_SWAP)] * x.new_tensor(HIP_SIGN)
+
+
+def _swap(order: tuple[int, ...]) -> Rule:
+    return lambda x: x[..., list(order)]
+
+
+def _normalised_joints(u: torch.Tensor) -> torch.Tensor:
+    """Joint offsets normalised to [0, 1] by a range symmetric about 0: -x is 1 - u."""
+    u = u[..., list(LEG_SWAP)]
+    return torch.where(u.new_tensor(HIP_SIGN) < 0, 1.0 - u, u)
+
+
+def _normalised_polar(u: torch.Tensor) -> torch.Tensor:
+    """A polar vector normalised to [0, 1] per axis by ranges symmetric about 0: y -> 1 - y."""
+    return torch.cat([u[..., :1], 1.0 - u[..., 1:2], u[..., 2:]], dim=-1)
+
+
+POLAR = _signs(1.0, -1.0, 1.0)
+AXIAL = _signs(-1.0, 1.0, -1.0)
+SAME: Rule = lambda x: x  # noqa: E731
+
+RULES: dict[str, Rule] = {
+    "projected_gravity_b": POLAR,
+    "joint_pos_rel": _joints,
+    "joint_vel": _joints,
+    "last_action": _joints,
+    "gait_clock": _swap(FOOT_SWAP),
+    "body_yaw_w": _signs(-1.0),
+    "velocity_command_yaw": _signs(1.0, -1.0, -1.0),
+    "command_yaw": _signs(1.0, -1.0),
+    "ball_pos_b": POLAR,
+    "ball_vel_b": POLAR,
+    "ball_pos_pred_b": POLAR,
+    "base_lin_vel_b": POLAR,
+    "base_ang_vel_b": AXIAL,
+    "base_height": SAME,
+    "dr/motor_stiffness_scale": _swap(LEG_SWAP),
+    "dr/motor_damping_scale": _swap(LEG_SWAP),
+    "dr/joint_calibration_rad": _normalised_joints,
+    "dr/payload_kg": SAME,
+    "dr/com_displacement_m": _normalised_polar,
+    "dr/foot_friction": _swap(FOOT_SWAP),
+    "dr/foot_restitution": _swap(FOOT_SWAP),
+    "dr/ball_mass_kg": SAME,
+    "dr/ball_restitution": SAME,
+    "dr/ball_drag": SAME,
+}
+"""Mirror rule of every observation block (by its layout name; ``ball_pos_vel_b_lag*`` are
+polar position and velocity, matched by prefix). The ``dr/`` blocks hold the parameters
+normalised to [0, 1] by their ranges (``DRParams.privileged``): a sign change is u -> 1 - u,
+exact for the calibration and CoM ranges, which are symmetric about 0 (checked by
+:func:`check_symmetric_ranges`)."""
+
+
+def rule_for(name: str) -> Rule:
+    """The rule of block ``name``; a block without one is an error naming it."""
+    if name in RULES:
+        return RULES[name]
+    if name.startswith("ball_pos_vel_b_lag"):
+        return POLAR
+    raise ValueError(f"--ppo.symmetry: observation block {name!r} has no mirror rule (learning/symmetry.py)")
+
+
+def check_symmetric_ranges(cfg: object) -> None:
+    """The DR rows whose sign the mirror flips must have ranges symmetric about 0."""
+    for name in ("joint_calibration_rad", "com_displacement_m"):
+        low, high = getattr(cfg, name)
+        if abs(low + high) > 1e-12:
+            raise ValueError(f"--ppo.symmetry: {name} range {(low, high)} must be symmetric about 0 to mirror it")
+
+
+class MirrorAugmentation:
+    """The data augmentation function of rsl-rl's ``Symmetry`` for one env's observation layout.
+
+    Attributes:
+        groups: per observation group, its blocks (rule, columns), repeated over the history
+            steps of the policy group.
+    """
+
+    def __init__(self, layout: dict[str, list[tuple[str, slice]]], widths: dict[str, int]) -> None:
+        self.groups: dict[str, list[tuple[Rule, slice]]] = {}
+        for group, width in widths.items():
+            blocks = layout["policy_step" if group == "policy" else group]
+            step = max(s.stop for _, s in blocks)
+            if width % step:
+                raise ValueError(f"--ppo.symmetry: group {group!r} of width {width} is not steps of {step}")
+            self.groups[group] = [
+                (rule_for(name), slice(k * step + s.start, k * step + s.stop))
+                for k in range(width // step)
+                for name, s in blocks
+            ]
+
+    def mirror_obs(self, obs: TensorDict) -> TensorDict:
+        """Every group of ``obs`` mirrored block by block."""
+        out = {}
+        for group, value in obs.items():
+            mirrored = value.clone()
+            for rule, cols in self.groups[group]:
+                mirrored[..., cols] = rule(value[..., cols])
+            out[group] = mirrored
+        return TensorDict(out, batch_size=obs.batch_size)
+
+    @staticmethod
+    def mirror_actions(actions: torch.Tensor) -> torch.Tensor:
+        """Joint-target actions mirrored (legs swapped, hip offsets negated)."""
+        return _joints(actions)
+
+    def __call__(
+        self, env: object = None, obs: TensorDict | None = None, actions: torch.Tensor | None = None
+    ) -> tuple[TensorDict | None, torch.Tensor | None]:
+        """[original; mirrored] along the batch, as ``Symmetry`` expects."""
+        obs_aug = None if obs is None else torch.cat([obs, self.mirror_obs(obs)], dim=0)
+        act_aug = None if actions is None else torch.cat([actions, self.mirror_actions(actions)], dim=0)
+        return obs_aug, act_aug

@@ -1,0 +1,128 @@
+"""Mirror symmetry (``--ppo.symmetry-augmentation``): the rules are the physics' reflection.
+
+The strong check: a robot started in the mirrored state of another, with the mirrored command
+and gait phase, driven by the mirrored actions, produces the mirrored observations of every
+group, step after step (the engine is the judge of every sign and permutation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from dexdribbler.learning.runner import Trainer
+from dexdribbler.learning.symmetry import MirrorAugmentation, rule_for
+from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
+from tests.learning.helpers import tiny_cfg
+
+
+def _quiet_env() -> LocomotionEnv:
+    cfg = locomotion_cfg("flat")
+    cfg = replace(
+        cfg, world=replace(cfg.world, randomization=DomainRandCfg(enabled=False)),
+        observations=replace(cfg.observations, noise_level=0.0),
+    )  # fmt: skip
+    return LocomotionEnv(cfg, 2, seed=0, threads=1)
+
+
+def _augmentation(env: LocomotionEnv) -> MirrorAugmentation:
+    obs = env.get_observations()
+    return MirrorAugmentation(env.observation_layout(), {k: v.shape[-1] for k, v in obs.items()})
+
+
+def _mirrored_pair(env: LocomotionEnv, mirror: MirrorAugmentation) -> None:
+    """Env 0: tilted, turning, moving, legs bent asymmetrically; env 1: its mirror image."""
+    w, gen = env.world, torch.Generator().manual_seed(4)
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    b, bv, j, jv = w.index.base_qpos.start, w.index.base_qvel.start, w.index.joint_qpos, w.index.joint_qvel
+    roll, pitch, yaw = 0.08, -0.05, 0.7
+    quat = torch.tensor([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)], dtype=qpos.dtype)
+    tilt = torch.tensor([math.cos(roll / 2), math.sin(roll / 2), math.sin(pitch / 2), 0.0], dtype=qpos.dtype)
+    tilt = tilt / tilt.norm()
+    w_, z = quat[0], quat[3]  # a yaw rotation
+    a, bx, by, bz = tilt
+    q0 = torch.stack([w_ * a - z * bz, w_ * bx - z * by, w_ * by + z * bx, w_ * bz + z * a])  # yaw * tilt
+    qpos[0, b + 3 : b + 7] = q0
+    qpos[1, b + 3 : b + 7] = q0 * torch.tensor([1.0, -1.0, 1.0, -1.0], dtype=qpos.dtype)
+    qpos[:, b + 1] = torch.tensor([0.3, -0.3], dtype=qpos.dtype)
+    joints = qpos[0, j] + 0.2 * torch.randn(12, generator=gen, dtype=qpos.dtype)
+    qpos[0, j], qpos[1, j] = joints, rule_for("joint_pos_rel")(joints)
+    vel = torch.tensor([0.5, 0.3, 0.05], dtype=qvel.dtype)
+    ang = torch.tensor([0.2, -0.1, 0.6], dtype=qvel.dtype)
+    qvel[0, bv : bv + 3], qvel[1, bv : bv + 3] = vel, vel * torch.tensor([1.0, -1.0, 1.0], dtype=qvel.dtype)
+    qvel[0, bv + 3 : bv + 6], qvel[1, bv + 3 : bv + 6] = ang, ang * torch.tensor([-1.0, 1.0, -1.0], dtype=qvel.dtype)
+    joint_vel = torch.randn(12, generator=gen, dtype=qvel.dtype)
+    qvel[0, jv], qvel[1, jv] = joint_vel, rule_for("joint_vel")(joint_vel)
+    w.backend.set_state(torch.arange(2), qpos, qvel, time=w.backend.sim_time.clone())
+    env.gait_index[1] = torch.remainder(env.gait_index[0] + 0.5, 1.0)  # the mirrored trot: half a period on
+    env.reset_history()
+
+
+def test_the_mirrored_robot_sees_the_mirrored_observations_step_after_step() -> None:
+    env = _quiet_env()
+    mirror = _augmentation(env)
+    _mirrored_pair(env, mirror)
+    command, mirrored = torch.tensor([0.6, -0.4, 0.5]), torch.tensor([0.6, 0.4, -0.5])  # (vx, vy, yaw rate)
+    env.velocity_command[0], env.velocity_command[1] = command, mirrored
+    # the hand-set pair itself: every block of every group exactly mirrored (the signs and orders)
+    assert _worst(env.get_observations(), mirror) < 1e-4
+    gen = torch.Generator().manual_seed(5)
+    worst = 0.0
+    for _ in range(15):  # then driven by mirrored actions (the action map, the gait phase, the command)
+        env.velocity_command[0], env.velocity_command[1] = command, mirrored
+        action = 0.2 * torch.randn(12, generator=gen)
+        obs, *_ = env.step(torch.stack([action, mirror.mirror_actions(action)]))
+        worst = max(worst, _worst(obs, mirror))
+    # not exact: the trunk's CoM is 2 mm off the mid-plane and the contact solver visits the feet in
+    # order; measured at most 0.07 (rad/s of the base), where a wrong rule errs by a value's double
+    assert worst < 0.15
+    env.close()
+
+
+def _worst(obs: TensorDict, mirror: MirrorAugmentation) -> float:
+    """Largest difference between env 1's observations and the mirror of env 0's."""
+    expected = mirror.mirror_obs(TensorDict({k: v[:1] for k, v in obs.items()}, batch_size=[1]))
+    return max(float((value[1] - expected[group][0]).abs().max()) for group, value in obs.items())
+
+
+def test_a_wrong_rule_breaks_the_mirror() -> None:
+    # the same check with the yaw left unmirrored fails: the comparison above can fail
+    env = _quiet_env()
+    mirror = _augmentation(env)
+    _mirrored_pair(env, mirror)
+    obs = env.get_observations()
+    pair = TensorDict({k: v[:1] for k, v in obs.items()}, batch_size=[1])
+    yaw = dict(env.observation_layout()["policy_step"])["body_yaw_w"]
+    expected = mirror.mirror_obs(pair)["policy"][0]
+    assert (obs["policy"][1, yaw.start] - expected[yaw.start]).abs() < 1e-4
+    assert (obs["policy"][1, yaw.start] - pair["policy"][0, yaw.start]).abs() > 1.0  # 0.7 vs -0.7
+    env.close()
+
+
+def test_mirroring_twice_is_the_identity_and_unknown_blocks_are_refused() -> None:
+    env = _quiet_env()
+    mirror = _augmentation(env)
+    obs = TensorDict({k: torch.randn_like(v) for k, v in env.get_observations().items()}, batch_size=[2])
+    twice = mirror.mirror_obs(mirror.mirror_obs(obs))
+    for group, value in obs.items():
+        torch.testing.assert_close(twice[group], value)
+    actions = torch.randn(3, 12)
+    torch.testing.assert_close(mirror.mirror_actions(mirror.mirror_actions(actions)), actions)
+    with pytest.raises(ValueError, match="'mystery' has no mirror rule"):
+        MirrorAugmentation({"policy_step": [("mystery", slice(0, 2))]}, {"policy": 2})
+    env.close()
+
+
+@pytest.mark.parametrize("task", ["locomotion", "dribble"])
+def test_a_run_with_augmentation_learns_from_both_halves(tmp_path, task: str) -> None:
+    cfg = tiny_cfg(tmp_path, task=task, ppo=replace(tiny_cfg(tmp_path).ppo, symmetry_augmentation=True))
+    trainer = Trainer(cfg, quiet=True)
+    rows = trainer.learn()
+    assert trainer.alg.symmetry is not None and trainer.alg.symmetry.use_data_augmentation
+    assert all(math.isfinite(r["surrogate"]) for r in rows)
+    trainer.close()
