@@ -14,29 +14,32 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from dexdribbler.learning.config import env_cfg_for
 from dexdribbler.learning.runner import Trainer
 from dexdribbler.learning.symmetry import MirrorAugmentation, rule_for
 from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 from tests.learning.helpers import tiny_cfg
 
 
-def _quiet_env() -> LocomotionEnv:
-    cfg = locomotion_cfg("flat")
+def _quiet_env(task: str = "locomotion") -> DribbleEnv:
+    cfg = locomotion_cfg("flat") if task == "locomotion" else env_cfg_for("dexdribbler")
     cfg = replace(
         cfg, world=replace(cfg.world, randomization=DomainRandCfg(enabled=False)),
         observations=replace(cfg.observations, noise_level=0.0),
     )  # fmt: skip
-    return LocomotionEnv(cfg, 2, seed=0, threads=1)
+    return (LocomotionEnv if task == "locomotion" else DribbleEnv)(cfg, 2, seed=0, threads=1)
 
 
-def _augmentation(env: LocomotionEnv) -> MirrorAugmentation:
+def _augmentation(env: DribbleEnv) -> MirrorAugmentation:
     obs = env.get_observations()
     return MirrorAugmentation(env.observation_layout(), {k: v.shape[-1] for k, v in obs.items()})
 
 
-def _mirrored_pair(env: LocomotionEnv, mirror: MirrorAugmentation) -> None:
-    """Env 0: tilted, turning, moving, legs bent asymmetrically; env 1: its mirror image."""
+def _mirrored_pair(env: DribbleEnv, mirror: MirrorAugmentation) -> None:
+    """Env 0: tilted, turning, moving, legs bent asymmetrically, the ball off to its left and
+    rolling; env 1: its mirror image."""
     w, gen = env.world, torch.Generator().manual_seed(4)
     qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
     b, bv, j, jv = w.index.base_qpos.start, w.index.base_qvel.start, w.index.joint_qpos, w.index.joint_qvel
@@ -58,6 +61,11 @@ def _mirrored_pair(env: LocomotionEnv, mirror: MirrorAugmentation) -> None:
     qvel[0, bv + 3 : bv + 6], qvel[1, bv + 3 : bv + 6] = ang, ang * torch.tensor([-1.0, 1.0, -1.0], dtype=qvel.dtype)
     joint_vel = torch.randn(12, generator=gen, dtype=qvel.dtype)
     qvel[0, jv], qvel[1, jv] = joint_vel, rule_for("joint_vel")(joint_vel)
+    c, cv = w.index.ball_qpos.start, w.index.ball_qvel.start
+    qpos[0, c : c + 2] = qpos[0, b : b + 2] + torch.tensor([0.5, 0.25], dtype=qpos.dtype)
+    qpos[1, c : c + 2] = qpos[1, b : b + 2] + torch.tensor([0.5, -0.25], dtype=qpos.dtype)  # (b is mirrored)
+    qvel[:, cv : cv + 6] = 0.0
+    qvel[0, cv : cv + 2], qvel[1, cv : cv + 2] = torch.tensor([0.4, -0.3]), torch.tensor([0.4, 0.3])
     w.backend.set_state(torch.arange(2), qpos, qvel, time=w.backend.sim_time.clone())
     env.gait_index[1] = torch.remainder(env.gait_index[0] + 0.5, 1.0)  # the mirrored trot: half a period on
     env.reset_history()
@@ -88,6 +96,20 @@ def _worst(obs: TensorDict, mirror: MirrorAugmentation) -> float:
     """Largest difference between env 1's observations and the mirror of env 0's."""
     expected = mirror.mirror_obs(TensorDict({k: v[:1] for k, v in obs.items()}, batch_size=[1]))
     return max(float((value[1] - expected[group][0]).abs().max()) for group, value in obs.items())
+
+
+def test_the_dribbling_blocks_mirror_exactly_on_a_mirrored_pair() -> None:
+    # the ball terms, the ball command, the lag buffer and the ball targets of the estimator
+    env = _quiet_env("dribble")
+    mirror = _augmentation(env)
+    _mirrored_pair(env, mirror)
+    env.command_w[0], env.command_w[1] = torch.tensor([0.8, 0.3]), torch.tensor([0.8, -0.3])
+    env.reset_history()
+    obs = env.get_observations()
+    assert _worst(obs, mirror) < 1e-4
+    ball = dict(env.observation_layout()["policy_step"])["ball_pos_b"]
+    assert obs["policy"][0, -env.step_obs_dim + ball.start + 1].abs() > 0.05  # the ball is off to one side
+    env.close()
 
 
 def test_a_wrong_rule_breaks_the_mirror() -> None:
