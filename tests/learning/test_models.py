@@ -15,7 +15,7 @@ from tests.learning.helpers import SMALL_MODEL, tiny_cfg
 
 def test_paper_sizes_and_inputs() -> None:
     env = DribbleEnv(env_cfg_for("dexdribbler"), 2, threads=1)
-    alg = build_algorithm(env, TrainCfg(num_envs=2), multi_gpu=None)
+    alg = build_algorithm(env, TrainCfg(num_envs=2, init="none"), multi_gpu=None)  # from scratch: the paper's
     actor = alg.actor
     estimator_sizes = [m.out_features for m in actor.estimator if isinstance(m, torch.nn.Linear)]
     actor_sizes = [m.out_features for m in actor.mlp if isinstance(m, torch.nn.Linear)]

@@ -100,6 +100,17 @@ def test_a_transferred_dribbling_actor_acts_like_the_locomotion_actor(
     old.close()
 
 
+def test_auto_takes_the_actor_input_of_the_source_and_history_from_scratch(tmp_path: Path) -> None:
+    source = _current_locomotion_run(tmp_path)
+    auto = replace(SMALL_MODEL, actor_input="auto")
+    warm = Trainer(tiny_cfg(tmp_path, init=str(source), model=auto, run_name="warm"), quiet=True)
+    scratch = Trainer(tiny_cfg(tmp_path, model=auto, run_name="scratch"), quiet=True)
+    assert warm.alg.actor.actor_input == "current" and warm.cfg.model.actor_input == "current"
+    assert scratch.alg.actor.actor_input == "history"
+    warm.close()
+    scratch.close()
+
+
 def test_a_warm_start_across_actor_inputs_is_refused_with_both_names(tmp_path: Path, locomotion_run: Path) -> None:
     with pytest.raises(ValueError, match=r"actor-input current: the source's actor reads --model\.actor-input history"):
         Trainer(tiny_cfg(tmp_path, init=str(locomotion_run), model=CURRENT_MODEL), quiet=True)

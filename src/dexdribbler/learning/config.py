@@ -41,7 +41,9 @@ class ModelCfg:
         critic_hidden_dims: critic MLP (privileged state).
         estimator_hidden_dims: context estimator MLP (25-step history).
         activation: activation of every network.
-        actor_input: ``history`` (paper pi(O_t, z_t)) or ``current`` (released code).
+        actor_input: ``history`` (paper pi(O_t, z_t)), ``current`` (released code) or ``auto``:
+            that of the checkpoint or policy a run resumes or starts from (``--resume``,
+            ``--init``), ``history`` for a run from scratch.
         detach_estimate: z_t enters the actor detached (paper; the released code did not).
         init_noise_std: initial action standard deviation.
         obs_normalization: running mean/std normalisation of inputs and estimator targets.
@@ -51,7 +53,7 @@ class ModelCfg:
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     estimator_hidden_dims: tuple[int, ...] = (512, 256)
     activation: str = "elu"
-    actor_input: Literal["history", "current"] = "history"
+    actor_input: Literal["auto", "history", "current"] = "auto"
     detach_estimate: bool = True
     init_noise_std: float = 1.0
     obs_normalization: bool = True
@@ -144,7 +146,7 @@ def stage_rewards() -> RewardCfg:
     return RewardCfg(scales=RewardScales(tracking_lin_vel=2.0))
 
 
-AUTO_INIT = {"dribble": "pretrained:go1_locomotion", "locomotion": None}
+AUTO_INIT = {"dribble": "pretrained:go1_locomotion_v1", "locomotion": None}
 """What ``--init auto`` starts each task from (the staged recipe)."""
 
 

@@ -10,6 +10,7 @@ run torch.distributed on CPU (gloo) as well as on GPUs (NCCL, launched by ``torc
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import shutil
@@ -68,8 +69,20 @@ def dr_scale(iteration: int, curriculum_iterations: int) -> float:
     return 1.0 if curriculum_iterations <= 0 else min(1.0, iteration / curriculum_iterations)
 
 
+def resolve_actor_input(cfg: TrainCfg) -> TrainCfg:
+    """``cfg`` with ``--model.actor-input auto`` made concrete: the actor input of the run's
+    source (``--resume``, else ``--init``), ``history`` (the paper's) without one."""
+    if cfg.model.actor_input != "auto":
+        return cfg
+    source, value = cfg.resume or cfg.init_source, "history"
+    if source:
+        value = load_checkpoint(source)["train_cfg"].get("model", {}).get("actor_input", "history")
+    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, actor_input=value))
+
+
 def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | None) -> EstimatorPPO:
     """Actor with estimator, critic, storage and EstimatorPPO for ``env``."""
+    cfg = resolve_actor_input(cfg)
     obs = env.get_observations().to(cfg.device)
     groups = {"actor": ["policy"], "critic": ["critic"]}
     m, p = cfg.model, cfg.ppo
@@ -129,6 +142,7 @@ class Trainer:
     """One training run (see module docstring)."""
 
     def __init__(self, cfg: TrainCfg, quiet: bool = False) -> None:
+        cfg = resolve_actor_input(cfg)
         self.cfg = cfg
         self.multi_gpu = _distributed(cfg)
         self.rank = self.multi_gpu["global_rank"] if self.multi_gpu else 0
