@@ -37,7 +37,7 @@ def _augmentation(env: DribbleEnv) -> MirrorAugmentation:
     return MirrorAugmentation(env.observation_layout(), {k: v.shape[-1] for k, v in obs.items()})
 
 
-def _mirrored_pair(env: DribbleEnv, mirror: MirrorAugmentation) -> None:
+def _mirrored_pair(env: DribbleEnv) -> None:
     """Env 0: tilted, turning, moving, legs bent asymmetrically, the ball off to its left and
     rolling; env 1: its mirror image."""
     w, gen = env.world, torch.Generator().manual_seed(4)
@@ -74,7 +74,7 @@ def _mirrored_pair(env: DribbleEnv, mirror: MirrorAugmentation) -> None:
 def test_the_mirrored_robot_sees_the_mirrored_observations_step_after_step() -> None:
     env = _quiet_env()
     mirror = _augmentation(env)
-    _mirrored_pair(env, mirror)
+    _mirrored_pair(env)
     command, mirrored = torch.tensor([0.6, -0.4, 0.5]), torch.tensor([0.6, 0.4, -0.5])  # (vx, vy, yaw rate)
     env.velocity_command[0], env.velocity_command[1] = command, mirrored
     # the hand-set pair itself: every block of every group exactly mirrored (the signs and orders)
@@ -102,7 +102,7 @@ def test_the_dribbling_blocks_mirror_exactly_on_a_mirrored_pair() -> None:
     # the ball terms, the ball command, the lag buffer and the ball targets of the estimator
     env = _quiet_env("dribble")
     mirror = _augmentation(env)
-    _mirrored_pair(env, mirror)
+    _mirrored_pair(env)
     env.command_w[0], env.command_w[1] = torch.tensor([0.8, 0.3]), torch.tensor([0.8, -0.3])
     env.reset_history()
     obs = env.get_observations()
@@ -116,7 +116,7 @@ def test_a_wrong_rule_breaks_the_mirror() -> None:
     # the same check with the yaw left unmirrored fails: the comparison above can fail
     env = _quiet_env()
     mirror = _augmentation(env)
-    _mirrored_pair(env, mirror)
+    _mirrored_pair(env)
     obs = env.get_observations()
     pair = TensorDict({k: v[:1] for k, v in obs.items()}, batch_size=[1])
     yaw = dict(env.observation_layout()["policy_step"])["body_yaw_w"]

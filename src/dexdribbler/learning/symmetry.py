@@ -118,32 +118,45 @@ def check_symmetric_ranges(cfg: object) -> None:
 class MirrorAugmentation:
     """The data augmentation function of rsl-rl's ``Symmetry`` for one env's observation layout.
 
+    Every rule is a signed permutation of its block's columns plus a constant (``1 - u``), so each
+    group's mirror is compiled once into one gather, one product and one sum.
+
     Attributes:
-        groups: per observation group, its blocks (rule, columns), repeated over the history
-            steps of the policy group.
+        maps: per observation group, (source column, sign, offset) of every column of the
+            mirrored group: mirror(o)[..., j] = sign[j] * o[..., source[j]] + offset[j].
     """
 
     def __init__(self, layout: dict[str, list[tuple[str, slice]]], widths: dict[str, int]) -> None:
-        self.groups: dict[str, list[tuple[Rule, slice]]] = {}
+        self.maps: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
         for group, width in widths.items():
             blocks = layout["policy_step" if group == "policy" else group]
             step = max(s.stop for _, s in blocks)
             if width % step:
                 raise ValueError(f"--ppo.symmetry: group {group!r} of width {width} is not steps of {step}")
-            self.groups[group] = [
-                (rule_for(name), slice(k * step + s.start, k * step + s.stop))
-                for k in range(width // step)
-                for name, s in blocks
-            ]
+            rules = [(rule_for(name), slice(k * step + s.start, k * step + s.stop))
+                     for k in range(width // step) for name, s in blocks]  # fmt: skip
+            self.maps[group] = self._compile(rules, width)
+
+    @staticmethod
+    def _compile(rules: list[tuple[Rule, slice]], width: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The rules applied to 0 (the offsets) and to each unit column (the signed permutation)."""
+        probe = torch.cat([torch.zeros(1, width), torch.eye(width)])
+        out = probe.clone()
+        for rule, cols in rules:
+            out[:, cols] = rule(probe[:, cols])
+        offset, linear = out[0], out[1:] - out[0]  # linear[i, j]: weight of input i in output j
+        source = linear.abs().argmax(dim=0)
+        sign = linear[source, torch.arange(width)]
+        if not torch.equal(linear.abs().sum(dim=0), torch.ones(width)):
+            raise ValueError("--ppo.symmetry: a mirror rule is not a signed permutation of its block")
+        return source, sign, offset
 
     def mirror_obs(self, obs: TensorDict) -> TensorDict:
         """Every group of ``obs`` mirrored block by block."""
         out = {}
         for group, value in obs.items():
-            mirrored = value.clone()
-            for rule, cols in self.groups[group]:
-                mirrored[..., cols] = rule(value[..., cols])
-            out[group] = mirrored
+            source, sign, offset = self.maps[group]
+            out[group] = value[..., source.to(value.device)] * sign.to(value) + offset.to(value)
         return TensorDict(out, batch_size=obs.batch_size)
 
     @staticmethod
