@@ -64,7 +64,8 @@ def test_play_a_checkpoint_of_any_preset(tmp_path: Path) -> None:
 
 def test_dribble_and_stop_plays_the_stop_script_and_refuses_a_walker(tmp_path: Path) -> None:
     out = tmp_path / "stop.mp4"
-    assert run_play(PlayCfg(policy="zero", seconds=0.1, video=str(out), width=64, height=48, dribble_and_stop=True))
+    cfg = PlayCfg(policy="zero", seconds=0.1, video=str(out), width=64, height=48, dribble_and_stop=True)
+    assert run_play(cfg) == out
     assert len([frame for frame in imageio.get_reader(out)]) == 5
     with pytest.raises(ValueError, match="--dribble-and-stop needs a dribbling policy"):
         run_play(PlayCfg(policy="pretrained:go1_locomotion", seconds=0.1, video=str(tmp_path / "w.mp4"),

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tests.figures import assert_figure
 
 from dexdribbler.deploy.log import ReplayCfg, read_log, replay
 from dexdribbler.deploy.policy import DeployError, ObservationBuilder, OnnxPolicy, PolicyMeta, RobotState
@@ -140,7 +141,8 @@ def test_a_sim_run_soft_starts_logs_every_step_and_replays_exactly(onnx_policy: 
     assert summary["ball_rmse_m"] < 0.05  # the filter on both cameras' boxes
     assert (np.diff(a["targets_sent_rad"], axis=0).__abs__() <= 20.0 * 0.02 + 1e-9).all()  # rate limit
     result = replay(ReplayCfg(log=str(log), policy=str(onnx_policy), out=str(tmp_path / "replay.png")))
-    assert result["max_action_difference"] < 1e-6 and (tmp_path / "replay.png").stat().st_size > 0
+    assert result["max_action_difference"] < 1e-6
+    assert_figure(tmp_path / "replay.png")
     # the log is never overwritten silently
     before = log.read_bytes()
     with pytest.raises(DeployError, match="exists"):

@@ -10,7 +10,14 @@ import pytest
 
 from dexdribbler.cli import main as cli
 from dexdribbler.eval.common import resolve_policy_spec
-from dexdribbler.eval.experiments import absolute_tracking_error, ate_commands, run_ate, run_circle, run_stop
+from dexdribbler.eval.experiments import (
+    absolute_tracking_error,
+    ate_commands,
+    run_ate,
+    run_circle,
+    run_stop,
+    stop_verdict,
+)
 
 
 def test_the_ate_is_zero_for_a_ball_that_moves_as_commanded_and_the_speed_for_one_at_rest() -> None:
@@ -44,9 +51,29 @@ def test_scripted_policies_never_crash_an_experiment(terrain: str) -> None:
     for policy in ("zero", "stand", "random"):
         spec = resolve_policy_spec(policy)
         assert np.isfinite(run_ate(spec, terrain, 2, 0, duration_s=0.4, interval_s=0.2)["mean_ate_mps"])
-        assert 0.0 <= run_stop(spec, terrain, 2, 0, dribble_s=0.2, settle_s=0.2)["success_rate"] <= 1.0
+        stop = run_stop(spec, terrain, 2, 0, dribble_s=0.2, settle_s=0.2)
+        assert stop["success_rate"] == 0.0  # 0.2 s of dribbling cannot carry the ball half of 0.2 m
     circle = run_circle(resolve_policy_spec("random"), 0.0, 2, 0, laps=0.02)
-    assert np.isfinite(circle["mean_drift_m"]) and 0.0 <= circle["ball_within_0p5m_fraction"] <= 1.0
+    assert np.isfinite(circle["mean_drift_m"]) and circle["mean_drift_m"] > 0.0
+
+
+def test_stop_verdict_passes_a_dribble_and_stop_and_fails_each_fault() -> None:
+    t, switch = np.linspace(0.0, 1.0, 11), 6  # the zero command at step 6 of 11
+    heading = np.array([[1.0, 0.0]] * 5)
+    base = np.zeros((11, 5, 2))
+    base[:, :, 0] = 3.0 * t[:, None]  # the robot walks 3 m
+    ball = base.copy()
+    ball[:, :, 0] += 0.3  # the ball 0.3 m ahead throughout: a good run (0)
+    ball[8, 1, 0] = base[8, 1, 0] + 0.6  # 0.6 m away once (1)
+    ball[:, 3, 0] = np.minimum(ball[:, 3, 0], 0.3 + 1.0)  # the ball stopped after 1 m ... (3)
+    base[:, 3, 0] = np.minimum(base[:, 3, 0], 1.0)  # ... with the robot: travelled 1.0 m < 0.5 x 2.5
+    fallen = np.array([False, False, True, False, False])  # (2) fell
+    ball[:, 4, 0], base[:, 4, 0] = 0.3 + 1.25 * t / t[switch], 1.25 * t / t[switch]  # (4) exactly half
+    ball[switch + 1 :, 4, 0], base[switch + 1 :, 4, 0] = ball[switch, 4, 0], base[switch, 4, 0]
+    success, distance, travelled = stop_verdict(ball, base, heading, switch, fallen, commanded_m=2.5)
+    assert success.tolist() == [True, False, False, False, True]
+    assert travelled.tolist() == pytest.approx([1.8, 1.8, 1.8, 1.0, 1.25])
+    assert distance.max(axis=0).tolist() == pytest.approx([0.3, 0.6, 0.3, 0.3, 0.3])
 
 
 def test_stop_test_fails_the_zero_policy() -> None:

@@ -9,13 +9,16 @@ import pytest
 
 from dexdribbler.cli import main as cli
 from dexdribbler.eval.track import run_track
+from tests.figures import assert_figure
 
 
 def test_a_standing_robot_misses_by_the_commanded_speed() -> None:
     result = run_track("stand", "mid", num_runs=6, seed=3, duration_s=2.0, commands_per_run=2)
     # it does not move: |v - c| is |c| wherever it stands (a little sway)
     assert result["lin_vel_error_mps"] == pytest.approx(result["mean_command_speed_mps"], abs=0.08)
-    assert 0.0 <= result["fall_rate"] <= 1.0
+    # a share of the 6 runs; a few DR robots tip over when they only stand (the CoM row, docs/simulation.md)
+    falls = result["fall_rate"] * 6
+    assert falls == pytest.approx(round(falls)) and 0 <= round(falls) <= 2
 
 
 def test_the_command_prints_one_json_object_and_writes_the_report(
@@ -27,4 +30,4 @@ def test_the_command_prints_one_json_object_and_writes_the_report(
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert {"lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate", "settings"} <= set(report)
     assert set(report["terrains"]) == {"mid", "low"} and report["settings"]["num_runs"] == 2
-    assert (out / "track.png").stat().st_size > 5000 and "| low |" in (out / "summary.md").read_text()
+    assert_figure(out / "track.png").shape[0] > 0 and "| low |" in (out / "summary.md").read_text()

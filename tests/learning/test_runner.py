@@ -14,6 +14,7 @@ from dexdribbler.cli import main as cli
 from dexdribbler.learning.checkpoint import CheckpointError, load_checkpoint
 from dexdribbler.learning.config import METHODS, TrainCfg, env_cfg_for
 from dexdribbler.learning.runner import Trainer
+from tests.figures import assert_figure
 from tests.learning.helpers import tiny_cfg
 
 
@@ -24,7 +25,7 @@ def test_a_run_writes_curves_summary_and_checkpoints(tmp_path: Path) -> None:
     assert len(rows) == 4 and rows[-1]["env_steps"] == 4 * 8 * 8
     assert sorted(p.name for p in run.glob("model_*.pt")) == ["model_3.pt", "model_4.pt"]  # keep_last=2
     assert (run / "last.pt").is_file() and (run / "best.pt").is_file()
-    assert (run / "curves.png").stat().st_size > 10_000
+    assert_figure(run / "curves.png", min_width=600)
     with open(run / "curves.csv") as f:
         table = list(csv.DictReader(f))
     assert len(table) == 4 and float(table[-1]["steps_per_s"]) > 0
@@ -100,16 +101,49 @@ def test_train_config_errors_name_the_value(tmp_path: Path) -> None:
         cli(["train", "--method", "nope"])
 
 
-def test_domain_randomisation_curriculum_widens_with_the_iterations(tmp_path: Path) -> None:
-    from dexdribbler.learning.runner import dr_scale
+def test_domain_randomisation_and_command_curricula_widen_with_the_iterations(tmp_path: Path) -> None:
+    from dexdribbler.learning.runner import curriculum_scale as scale
 
-    assert dr_scale(7, 0) == 1.0 and dr_scale(0, 4) == 0.0 and dr_scale(2, 4) == 0.5 and dr_scale(9, 4) == 1.0
-    trainer = Trainer(tiny_cfg(tmp_path, iterations=3, dr_curriculum_iterations=2), quiet=True)
+    assert scale(7, 0) == 1.0 and scale(0, 4) == 0.0 and scale(2, 4) == 0.5 and scale(9, 4) == 1.0
+    assert scale(0, 4, 0.2) == pytest.approx(0.2) and scale(2, 4, 0.2) == pytest.approx(0.6) and scale(5, 4, 0.2) == 1.0
+    cfg = tiny_cfg(tmp_path, iterations=3, dr_curriculum_iterations=2, command_curriculum_iterations=2,
+                   command_curriculum_start=0.4)  # fmt: skip
+    trainer = Trainer(cfg, quiet=True)
     rows = trainer.learn()
     assert [r["dr_scale"] for r in rows] == [0.0, 0.5, 1.0]
-    assert trainer.env.world.randomizer.scale == 1.0
+    assert [r["command_scale"] for r in rows] == pytest.approx([0.4, 0.7, 1.0])
+    assert trainer.env.world.randomizer.scale == 1.0 and trainer.env.command_scale == 1.0
+    first = Trainer(dataclasses.replace(cfg, run_name="first"), quiet=True).env  # the first episodes' commands
+    assert first.command_scale == pytest.approx(0.4) and first.command_w.abs().max() <= 0.4 * 1.5 + 1e-6
     with pytest.raises(ValueError, match="--dr-curriculum-iterations must be >= 0, got -1"):
         tiny_cfg(tmp_path, dr_curriculum_iterations=-1)
+    with pytest.raises(ValueError, match="--command-curriculum-start must be in"):
+        tiny_cfg(tmp_path, command_curriculum_start=0.0)
+
+
+def test_the_command_scale_shrinks_every_new_command_of_both_tasks() -> None:
+    from dexdribbler.tasks.commands import CommandCfg, sample_commands
+    from dexdribbler.tasks.locomotion import VelocityCommandCfg, sample_velocity_commands
+
+    full = sample_commands(4096, CommandCfg(), torch.Generator().manual_seed(3))
+    half = sample_commands(4096, CommandCfg(), torch.Generator().manual_seed(3), scale=0.5)
+    assert full.abs().max() > 1.4 and half.abs().max() <= 0.75 + 1e-6
+    slow = half.norm(dim=-1) < 0.2  # the zero threshold applies to the scaled command
+    assert (half[slow] == 0).all() and slow.sum() > (full.norm(dim=-1) < 0.2).sum()
+    moving = ~slow & (full.norm(dim=-1) >= 0.2)
+    assert torch.allclose(half[moving], 0.5 * full[moving])
+    loco = sample_velocity_commands(4096, VelocityCommandCfg(), torch.Generator().manual_seed(3), scale=0.5)
+    assert loco[:, :2].abs().max() <= 0.5 + 1e-6 and loco[:, 2].abs().max() > 0.2
+
+
+def test_random_episode_start_spreads_the_episode_clocks(tmp_path: Path) -> None:
+    synced = Trainer(tiny_cfg(tmp_path, num_envs=16, run_name="synced"), quiet=True)
+    spread = Trainer(tiny_cfg(tmp_path, num_envs=16, random_episode_start=True, run_name="spread"), quiet=True)
+    assert (synced.env.episode_length_buf == 0).all()
+    clocks = spread.env.episode_length_buf
+    assert clocks.unique().numel() >= 12 and clocks.min() >= 0 and clocks.max() < spread.env.max_episode_length
+    synced.close()
+    spread.close()
 
 
 def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:

@@ -50,8 +50,8 @@ def test_gravel_heights_are_the_heights_built() -> None:
             float(terrain.height_at(np.array(x), np.array(y))), abs=0.003
         )
     lattice = gravel_lattice(cfg)
-    assert lattice.max() <= cfg.gravel_bump_height_m
-    assert lattice.max() > 0.9 * cfg.gravel_bump_height_m
+    assert 0.9 * cfg.gravel_bump_height_m < lattice.max() <= cfg.gravel_bump_height_m  # uniform bumps up to h
+    assert lattice.min() < 0.1 * cfg.gravel_bump_height_m and 0.3 < lattice.mean() / cfg.gravel_bump_height_m < 0.7
     # periodic: one period away is the same surface
     x, y = rng.uniform(-1, 1, size=(2, 50))
     np.testing.assert_allclose(terrain.height_at(x, y), terrain.height_at(x + cfg.gravel_period_m, y))

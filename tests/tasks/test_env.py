@@ -41,9 +41,20 @@ def test_interface_and_layouts_match_the_tensors() -> None:
     obs, reward, dones, extras = env.step(torch.zeros(4, 12))
     assert reward.shape == (4,) and dones.shape == (4,) and extras["time_outs"].shape == (4,)
     assert torch.isfinite(reward).all()
-    assert obs["policy"].abs().max() <= 5.0
     reduced = make_env(observations=ObservationCfg(estimator_targets="reduced"))
     assert reduced.get_observations()["estimator"].shape == (4, 13)
+
+
+def test_observations_are_clipped_at_exactly_the_clip_value_and_not_below() -> None:
+    env = make_env(2, **quiet_cfg(noise_level=0.0))
+    actions = torch.full((2, 12), 3.0)
+    actions[0, :6] = 8.0  # inside the action clip (10), outside the observation clip (5)
+    actions[1, :6] = -8.0
+    obs, *_ = env.step(actions)
+    last_action = dict(env.observation_layout()["policy_step"])["last_action"]
+    newest = obs["policy"].view(2, 25, 49)[:, -1, last_action]
+    assert newest[0, :6].tolist() == [5.0] * 6 and newest[1, :6].tolist() == [-5.0] * 6
+    assert newest[:, 6:].tolist() == [[3.0] * 6] * 2  # below the clip: the value itself
 
 
 def test_episode_starts_leave_the_held_observation_intact() -> None:
@@ -142,10 +153,8 @@ def test_shaping_off_returns_the_unshaped_reward() -> None:
         env.step(0.3 * torch.randn(3, 12))
     unshaped = env.episode_sums[-2]
     torch.testing.assert_close(env.episode_sums[-1], unshaped)
-    shaped_env = make_env(3)
-    for _ in range(3):
-        shaped_env.step(0.3 * torch.randn(3, 12))
-    assert not torch.allclose(shaped_env.episode_sums[-1], shaped_env.episode_sums[-2])
+    # the shaped form of each mode against the unshaped reward on a hand-set state:
+    # tests/tasks/test_wiring.py (shaping per mode)
 
 
 def test_same_seed_same_rollout() -> None:
@@ -214,13 +223,10 @@ def test_cached_dr_parameters_follow_every_resample() -> None:
         torch.testing.assert_close(env._dr_params(), full)
 
 
-def test_guidance_state_gives_world_frame_foot_targets_around_the_robot() -> None:
+def test_guidance_state_is_empty_before_the_first_step() -> None:
+    """Its values are recomputed from the world's state in tests/tasks/test_wiring.py (v_ref: the
+    feedback law; foot targets: the Raibert heuristic)."""
     env = make_env(4, **quiet_cfg())
     assert env.guidance_state == {}  # nothing before the first step
     env.step(torch.zeros(4, 12))
-    state = env.guidance_state
-    assert state["v_ref_w"].shape == (4, 2) and state["foot_targets_w"].shape == (4, 4, 2)
-    offset = state["foot_targets_w"] - env.world.base_pos_w[:, None, :2].float()
-    # nominal stance x +-0.225, y +-0.15 around the base (0.27 m), plus the Raibert offsets
-    distance = offset.norm(dim=-1)
-    assert distance.min() > 0.1 and distance.max() < 0.6
+    assert set(env.guidance_state) == {"v_ref_w", "foot_targets_w"}

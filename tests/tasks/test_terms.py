@@ -69,6 +69,16 @@ def test_task_reward_terms() -> None:
     assert R.tracking_lin_vel(c, torch.tensor([[1.0, 0.0, 0.3]]), 0.25).item() == 1.0
     assert R.tracking_lin_vel(c, torch.zeros(1, 3), 0.25).item() == pytest.approx(math.exp(-4.0))
     assert R.RewardScales().tracking_lin_vel == 0.0  # not in the DribbleBot set
+    # linear ball tracking: 1 at the command, 0 at rest, 1 - |c - v| / max(|c|, v0) between
+    ball = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [-1.0, 0.0, 0.0]])
+    fast = torch.tensor([[1.0, 0.0]]).expand(4, 2)
+    linear = R.dribbling_ball_vel_linear(fast, ball, 0.3)
+    assert linear.tolist() == pytest.approx([1.0, 0.0, 1.0 - math.sqrt(0.5), -1.0])
+    slow = torch.tensor([[0.1, 0.0], [0.0, 0.0]])  # below v0 the error is measured against v0
+    resting = R.dribbling_ball_vel_linear(slow, torch.zeros(2, 3), 0.3)
+    assert resting.tolist() == pytest.approx([1.0 - 0.1 / 0.3, 1.0])
+    assert R.dribbling_ball_vel_linear(slow[1:], torch.tensor([[0.3, 0.0, 0.0]]), 0.3).item() == pytest.approx(0.0)
+    assert R.RewardScales().dribbling_ball_vel_linear == 0.0
 
 
 def test_gait_and_penalty_terms() -> None:

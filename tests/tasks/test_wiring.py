@@ -277,3 +277,32 @@ def test_v_ref_is_the_papers_feedback_law_on_the_world_state() -> None:
     torch.testing.assert_close(env.guidance_state["v_ref_w"].double(), expected, rtol=1e-4, atol=1e-5)
     assert expected[0].norm() > 0.3  # a state where the law is far from zero
     env.close()
+
+
+def test_foot_targets_are_the_raibert_heuristic_of_v_ref_in_the_yaw_frame() -> None:
+    """p_i = p_base + R(yaw) (nominal_i + phase_i (v_ref_yaw,x, s_front,i w l/2 + v_ref_yaw,y) T/2),
+    phase_i = |1 - 2 t_i| - 0.5, T/2 = duration / f, nominal (+-0.225, +-0.15) m (world frame
+    out, yaw frame inside), recomputed from the world's state for a moving, turned robot."""
+    from dexdribbler.tasks.gait import foot_indices
+
+    env = _env()
+    _hand_set_state(env)
+    env.step(torch.zeros(2, 12))
+    w, gait = env.world, env.cfg.gait
+    q = w.base_quat_w.double()
+    yaw = torch.atan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    v_ref_w = env.guidance_state["v_ref_w"].double()
+    v_ref_yaw = torch.stack([c * v_ref_w[:, 0] + s * v_ref_w[:, 1], -s * v_ref_w[:, 0] + c * v_ref_w[:, 1]], dim=-1)
+    front = torch.tensor([1.0, 1.0, -1.0, -1.0], dtype=torch.float64)  # FR, FL, RR, RL
+    left = torch.tensor([-1.0, 1.0, -1.0, 1.0], dtype=torch.float64)
+    phase = (1.0 - 2.0 * foot_indices(env.gait_index, gait).double()).abs() - 0.5
+    half_period = gait.duration / gait.frequency_hz
+    yaw_rate = w.base_ang_vel_b[:, 2].double()
+    x = 0.225 * front + phase * v_ref_yaw[:, :1] * half_period
+    y = 0.15 * left + phase * (front * yaw_rate[:, None] * 0.225 + v_ref_yaw[:, 1:]) * half_period
+    base = w.base_pos_w[:, None, :2].double()
+    expected = base + torch.stack([c[:, None] * x - s[:, None] * y, s[:, None] * x + c[:, None] * y], dim=-1)
+    torch.testing.assert_close(env.guidance_state["foot_targets_w"].double(), expected, rtol=1e-4, atol=1e-5)
+    assert (phase[0].abs() > 0.1).any() and v_ref_yaw[0].norm() > 0.3  # a state where the offsets matter
+    env.close()

@@ -22,7 +22,7 @@ from dexdribbler.guidance.feedback import GuidanceCfg
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
-from dexdribbler.tasks.commands import KickoffCfg
+from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.rewards import RewardCfg, RewardScales
 from dexdribbler.tasks.terminations import TerminationCfg
@@ -190,6 +190,15 @@ class TrainCfg:
         run_name: default: ``<method>_seed<seed>``.
         save_interval: checkpoint every this many iterations.
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
+        commands: the dribbling task's ball-velocity commands (default: the paper's U[-1.5, 1.5]^2
+            m/s, resampled every 10 s).
+        command_curriculum_iterations: the command ranges widen linearly from
+            ``command_curriculum_start`` times their size to the full ranges over this many
+            iterations (``DribbleEnv.command_scale``; both tasks); 0: the full ranges throughout.
+        command_curriculum_start: the ranges' factor at the first iteration of a command curriculum.
+        random_episode_start: at the start (and at a resume) every env's episode clock starts at a
+            uniform step of its episode (``DribbleEnv.desynchronise_episodes``), so that episode
+            ends and command resamples do not come for every env at once.
         kickoff: share of training episodes that start behind the ball, facing the command
             (``tasks/commands.py``; default 1; 0: every start random).
         guidance: the feedback controller of the dynamic supervision (used where the preset
@@ -228,6 +237,10 @@ class TrainCfg:
     run_name: str | None = None
     save_interval: int = 25
     keep_last: int = 3
+    commands: CommandCfg = field(default_factory=CommandCfg)
+    command_curriculum_iterations: int = 0
+    command_curriculum_start: float = 0.3
+    random_episode_start: bool = False
     kickoff: KickoffCfg = field(default_factory=stage_kickoff)
     guidance: GuidanceCfg = field(default_factory=stage_guidance)
     rewards: RewardCfg = field(default_factory=stage_rewards)
@@ -251,6 +264,10 @@ class TrainCfg:
             raise ValueError(f"--new-input-lr-factor must be > 0, got {self.new_input_lr_factor}")
         if self.critic_warmup_iterations < 0:
             raise ValueError(f"--critic-warmup-iterations must be >= 0, got {self.critic_warmup_iterations}")
+        if self.command_curriculum_iterations < 0:
+            raise ValueError(f"--command-curriculum-iterations must be >= 0, got {self.command_curriculum_iterations}")
+        if not 0 < self.command_curriculum_start <= 1:
+            raise ValueError(f"--command-curriculum-start must be in (0, 1], got {self.command_curriculum_start}")
         if self.dr_curriculum_iterations < 0:
             raise ValueError(f"--dr-curriculum-iterations must be >= 0, got {self.dr_curriculum_iterations}")
         if self.shaping not in ("preset", "paper", "released", "off"):
@@ -286,10 +303,11 @@ def env_cfg_for(
     guidance: GuidanceCfg | None = None,
     rewards: RewardCfg | None = None,
     terminations: TerminationCfg | None = None,
+    commands: CommandCfg | None = None,
 ) -> DribbleEnvCfg:
     """The dribbling task of one method preset (everything else identical); ``kickoff``,
-    ``guidance``, ``rewards`` and ``terminations`` replace the base's episode starts, feedback
-    controller, reward settings and episode ends (training options)."""
+    ``guidance``, ``rewards``, ``terminations`` and ``commands`` replace the base's episode
+    starts, feedback controller, reward settings, episode ends and commands (training options)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
     base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
@@ -301,5 +319,5 @@ def env_cfg_for(
     return dataclasses.replace(
         base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff,
         guidance=guidance or base.guidance, rewards=rewards or base.rewards,
-        terminations=terminations or base.terminations,
+        terminations=terminations or base.terminations, commands=commands or base.commands,
     )  # fmt: skip

@@ -17,10 +17,9 @@ from dexdribbler.utils.atomic import atomic_path, write_json_atomic, write_text_
 CURVE_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "mean_episode_reward", "mean_episode_length_s",
     "ball_vel_tracking_reward", "tracking_all_steps", "tracking_resting_ball", "ball_vel_error_mps",
-    "guidance_vel_error_mps", "shaping_factor", "lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate",
-    "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "dr_scale", "collect_s",
-    "update_s",
-    "env_s", "inference_s",
+    "command_speed_mps", "guidance_vel_error_mps", "shaping_factor", "lin_vel_error_mps", "yaw_rate_error_radps",
+    "fall_rate", "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "dr_scale",
+    "command_scale", "collect_s", "update_s", "env_s", "inference_s",
 )  # fmt: skip
 
 
@@ -95,6 +94,7 @@ class IterationStats:
             "tracking_all_steps": logs.get("Metrics/ball_vel_tracking_per_s", nan),
             "tracking_resting_ball": logs.get("Metrics/ball_vel_tracking_resting_per_s", nan),
             "ball_vel_error_mps": logs.get("Metrics/ball_vel_error_mps", nan),
+            "command_speed_mps": logs.get("Metrics/command_speed_mps", nan),
             "guidance_vel_error_mps": logs.get("Metrics/guidance_vel_error_mps", nan),
             "shaping_factor": logs.get("Metrics/shaping_factor", nan),
             "lin_vel_error_mps": logs.get("Metrics/lin_vel_error_mps", nan),

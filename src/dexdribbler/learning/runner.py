@@ -63,10 +63,12 @@ def estimator_groups(layout: list[tuple[str, slice]]) -> dict[str, slice]:
     return out
 
 
-def dr_scale(iteration: int, curriculum_iterations: int) -> float:
-    """Width of the domain randomisation at ``iteration``: min(1, iteration / N); 1 without a
-    curriculum (N = 0)."""
-    return 1.0 if curriculum_iterations <= 0 else min(1.0, iteration / curriculum_iterations)
+def curriculum_scale(iteration: int, curriculum_iterations: int, start: float = 0.0) -> float:
+    """Width of a curriculum (domain randomisation, commands) at ``iteration``:
+    start + (1 - start) min(1, iteration / N); 1 without a curriculum (N = 0)."""
+    if curriculum_iterations <= 0:
+        return 1.0
+    return start + (1.0 - start) * min(1.0, iteration / curriculum_iterations)
 
 
 def resolve_actor_input(cfg: TrainCfg) -> TrainCfg:
@@ -120,7 +122,8 @@ def make_env(cfg: TrainCfg, num_envs: int, **options: Any) -> DribbleEnv:
     """The training env of ``cfg``'s task (locomotion, or the dribbling task of its method)."""
     if cfg.task == "locomotion":
         return LocomotionEnv(locomotion_cfg(cfg.terrain), num_envs, **options)
-    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards, "terminations": cfg.terminations}
+    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards, "terminations": cfg.terminations,
+             "commands": cfg.commands}  # fmt: skip
     return DribbleEnv(env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **extra), num_envs, **options)
 
 
@@ -202,6 +205,11 @@ class Trainer:
                     f"--iterations {cfg.iterations} is not above the checkpoint's iteration {self.iteration}: "
                     "nothing to train (--iterations is the total to reach)"
                 )
+        if cfg.command_curriculum_iterations:  # the first episodes' commands from the curriculum too
+            self.env.command_scale = self._command_scale()
+            self.env.reset_all()
+        if cfg.random_episode_start:
+            self.env.desynchronise_episodes()
         if self.multi_gpu:
             self.alg.broadcast_parameters()
         self.writer = None
@@ -312,7 +320,8 @@ class Trainer:
         handlers = self._catch_stop_signals()
         while self.iteration < cfg.iterations and not self._stop_signal:
             t0 = time.perf_counter()
-            self.env.world.randomizer.scale = dr_scale(self.iteration, cfg.dr_curriculum_iterations)
+            self.env.world.randomizer.scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
+            self.env.command_scale = self._command_scale()
             stats.begin()
             self.alg.actor_frozen = self.iteration < self.critic_warmup
             obs = self.collect(obs, stats)
@@ -326,6 +335,7 @@ class Trainer:
             row["learning_rate"] = self.alg.learning_rate
             row["action_std"] = float(self.alg.actor.output_std.detach().mean())
             row["dr_scale"] = self.env.world.randomizer.scale
+            row["command_scale"] = self.env.command_scale
             row["wall_s"] = (self.rows[-1]["wall_s"] if self.rows else 0.0) + (t2 - t0)
             self.rows.append(row)
             if self.rank == 0:
@@ -350,6 +360,10 @@ class Trainer:
                       f"dexdribbler train --resume {self.run_dir / 'last.pt'} ...", flush=True)  # fmt: skip
             raise SystemExit(128 + self._stop_signal)
         return self.rows
+
+    def _command_scale(self) -> float:
+        cfg = self.cfg
+        return curriculum_scale(self.iteration, cfg.command_curriculum_iterations, cfg.command_curriculum_start)
 
     def _catch_stop_signals(self) -> dict[int, Any]:
         """SIGINT and SIGTERM end the run after the current iteration (checkpoint, curves, exit

@@ -74,9 +74,10 @@ def kickoff_yaw(command_w: torch.Tensor, noise_rad: torch.Tensor) -> torch.Tenso
     return torch.atan2(command_w[:, 1], command_w[:, 0]) + noise_rad
 
 
-def sample_commands(n: int, cfg: CommandCfg, generator: torch.Generator) -> torch.Tensor:
-    """(n, 2) commands: U[low, high]^2, zeroed below ``zero_below_mps``."""
+def sample_commands(n: int, cfg: CommandCfg, generator: torch.Generator, scale: float = 1.0) -> torch.Tensor:
+    """(n, 2) commands: U[s low, s high]^2 (``scale`` s of a command curriculum, 1: the full
+    range), zeroed below ``zero_below_mps``."""
     low, high = cfg.vel_range_mps
-    command = low + (high - low) * torch.rand(n, 2, generator=generator)
+    command = scale * (low + (high - low) * torch.rand(n, 2, generator=generator))
     slow = planar_norm(command, keepdim=True) < cfg.zero_below_mps
     return torch.where(slow, torch.zeros_like(command), command)

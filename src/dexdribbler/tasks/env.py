@@ -131,6 +131,8 @@ class DribbleEnv(VecEnv):
         self.ball_observed_b = z(n, 3)
         self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
+        self.command_scale = 1.0
+        """Factor on the command ranges of new commands (a command curriculum sets it; 1: the full ranges)."""
         self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
         # every reward term in the order of RewardScales (the rows of the stacked terms)
         scales = self._reward_scales()
@@ -288,11 +290,23 @@ class DribbleEnv(VecEnv):
 
     def _step_log(self, s: Snapshot) -> Tensors:
         """Figures of this step for the log, outside the compiled math."""
-        return {"Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean()}
+        return {
+            "Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean(),
+            "Metrics/command_speed_mps": planar_norm(self.command_w).mean(),  # what a resting ball's error is
+        }
 
     def _resample_commands(self, ids: torch.Tensor) -> None:
         """New commands for ``ids`` (every ``commands.resample_interval_s`` and at episode starts)."""
-        self.command_w[ids] = sample_commands(len(ids), self.cfg.commands, self.generator).to(self.device)
+        commands = sample_commands(len(ids), self.cfg.commands, self.generator, self.command_scale)
+        self.command_w[ids] = commands.to(self.device)
+
+    def desynchronise_episodes(self) -> None:
+        """Every env's episode clock jumps to a uniform step of its episode (legged_gym's random
+        initial episode lengths), so that timeouts and command resamples are spread over time
+        instead of hitting every env at once after a start or resume."""
+        self.episode_length_buf.copy_(
+            torch.randint(0, self.max_episode_length, (self.num_envs,), generator=self.generator).to(self.device)
+        )
 
     def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
         """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
@@ -335,6 +349,9 @@ class DribbleEnv(VecEnv):
             ),
             "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
             "tracking_lin_vel": R.tracking_lin_vel(self.command_w, s.base_lin_vel_w, rc.body_vel_sigma),
+            "dribbling_ball_vel_linear": R.dribbling_ball_vel_linear(
+                self.command_w, s.ball_vel_w, rc.linear_min_speed_mps
+            ),
         }
         if set(terms) != set(self._term_names):
             raise RuntimeError(f"reward terms {sorted(terms)} differ from RewardScales {sorted(self._term_names)}")

@@ -164,12 +164,15 @@ def yaw_frame_velocity(base_lin_vel_w: torch.Tensor, yaw: torch.Tensor) -> torch
     return torch.stack([c * vx + s * vy, -s * vx + c * vy], dim=-1)
 
 
-def sample_velocity_commands(n: int, cfg: VelocityCommandCfg, generator: torch.Generator) -> torch.Tensor:
-    """(n, 3) commands (vx, vy, yaw rate): uniform, a ``stand_fraction`` share all 0, planar
-    parts slower than ``zero_below_mps`` 0."""
+def sample_velocity_commands(
+    n: int, cfg: VelocityCommandCfg, generator: torch.Generator, scale: float = 1.0
+) -> torch.Tensor:
+    """(n, 3) commands (vx, vy, yaw rate): uniform over the ranges times ``scale`` (a command
+    curriculum's factor), a ``stand_fraction`` share all 0, planar parts slower than
+    ``zero_below_mps`` 0."""
     u = torch.rand(n, 4, generator=generator)
     (lo, hi), (wlo, whi) = cfg.lin_vel_range_mps, cfg.yaw_rate_range_radps
-    command = torch.cat([lo + (hi - lo) * u[:, :2], wlo + (whi - wlo) * u[:, 2:3]], dim=-1)
+    command = scale * torch.cat([lo + (hi - lo) * u[:, :2], wlo + (whi - wlo) * u[:, 2:3]], dim=-1)
     slow = planar_norm(command[:, :2], keepdim=True) < cfg.zero_below_mps
     command[:, :2] = torch.where(slow, torch.zeros_like(command[:, :2]), command[:, :2])
     return torch.where(u[:, 3:] < cfg.stand_fraction, torch.zeros_like(command), command)
@@ -196,7 +199,7 @@ class LocomotionEnv(DribbleEnv):
         return self.cfg.locomotion_rewards.scales
 
     def _resample_commands(self, ids: torch.Tensor) -> None:
-        commands = sample_velocity_commands(len(ids), self.cfg.velocity_commands, self.generator)
+        commands = sample_velocity_commands(len(ids), self.cfg.velocity_commands, self.generator, self.command_scale)
         self.velocity_command[ids] = commands.to(self.device)
 
     def _start_episodes(self, ids: torch.Tensor) -> None:

@@ -49,6 +49,9 @@ class RewardScales:
     tracking_lin_vel: float = 0.0
     """Not in the DribbleBot set (0 in every preset): a locomotion aid for short budgets, see
     :func:`tracking_lin_vel`."""
+    dribbling_ball_vel_linear: float = 0.0
+    """Not in the DribbleBot set (0 in every preset): the ball-velocity error on a linear scale
+    that a resting ball scores 0 on, see :func:`dribbling_ball_vel_linear`."""
 
     def items(self) -> list[tuple[str, float]]:
         return [(f.name, getattr(self, f.name)) for f in fields(self)]
@@ -64,6 +67,7 @@ class RewardCfg:
         contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
         ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
         body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
+        linear_min_speed_mps: v0 of dribbling_ball_vel_linear (1 - |c - v_ball| / max(|c|, v0)).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
             ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
@@ -77,13 +81,15 @@ class RewardCfg:
     contact_vel_sigma: float = 10.0
     ball_vel_sigma: float = 0.25
     body_vel_sigma: float = 0.25
+    linear_min_speed_mps: float = 0.3
     negative_sigma: float = 0.02
     combination: Literal["multiplicative", "additive"] = "multiplicative"
     collision_threshold_n: float = 0.1
     soft_joint_limit: float = 0.9
 
     def __post_init__(self) -> None:
-        for name in ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma"):
+        positive = ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma")
+        for name in (*positive, "linear_min_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
         if self.combination not in ("multiplicative", "additive"):
@@ -156,6 +162,18 @@ def tracking_lin_vel(command_w: torch.Tensor, base_lin_vel_w: torch.Tensor, sigm
     0.25), not part of the DribbleBot set: with ``--rewards.scales.tracking-lin-vel`` it teaches
     walking, which the dribbling terms reward only weakly (docs/learning.md)."""
     return torch.exp(-(command_w - base_lin_vel_w[:, :2]).square().sum(dim=-1) / sigma)
+
+
+def dribbling_ball_vel_linear(command_w: torch.Tensor, ball_vel_w: torch.Tensor, min_speed_mps: float) -> torch.Tensor:
+    """1 - |c - v_ball| / max(|c|, v0), world frame: 1 when the ball moves as commanded, 0 for a
+    ball at rest under a command of at least v0, negative for a ball moving the wrong way.
+
+    Not in the DribbleBot set. The set's Gaussian ``dribbling_ball_vel`` (sigma 0.25) pays a
+    resting ball 84 % of its maximum under a 0.3 m/s command and 7 % under 1.15 m/s; this term
+    is linear in the evaluation's absolute tracking error (ATE, ``eval/experiments.py``) and
+    pays standing nothing at any commanded speed (docs/experiments/2026-12-20-dribbling-curriculum.md)."""
+    error = planar_norm(command_w - ball_vel_w[:, :2])
+    return 1.0 - error / planar_norm(command_w).clamp_min(min_speed_mps)
 
 
 def collision(contact_force: torch.Tensor, threshold_n: float) -> torch.Tensor:
