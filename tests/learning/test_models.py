@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -43,6 +44,16 @@ def test_estimate_is_detached_from_the_actor_gradient() -> None:
     assert set(groups) == {"all"}
 
 
+def test_the_current_step_actor_reads_the_newest_step_and_the_estimate() -> None:
+    env = DribbleEnv(env_cfg_for("dexdribbler"), 2, threads=1)
+    cfg = TrainCfg(num_envs=2, init="none", model=dataclasses.replace(SMALL_MODEL, actor_input="current"))
+    actor = build_algorithm(env, cfg, None).actor
+    history = torch.randn(2, 25 * 49)
+    estimate = torch.randn(2, 70)
+    latent = actor.actor_latent(history, estimate)
+    torch.testing.assert_close(latent, torch.cat([history[:, -49:], estimate], dim=-1))  # o_t (newest) and z_t
+
+
 def test_estimator_regression_learns_normalised_targets() -> None:
     torch.manual_seed(0)
     env = DribbleEnv(env_cfg_for("dexdribbler"), 64, threads=1)
@@ -51,6 +62,8 @@ def test_estimator_regression_learns_normalised_targets() -> None:
     actor.update_normalization(obs)
     normalised = actor.target_normalizer(obs["estimator"])
     assert normalised.std(dim=0).max() < 1.5  # no unit dominates: every target near unit scale
+    assert obs["estimator"].mean(dim=0).abs().max() > 0.1  # the raw targets are not centred ...
+    assert normalised.mean(dim=0).abs().max() < 1e-3  # ... the normalised ones are: the statistics were updated
     optim = torch.optim.Adam(actor.estimator.parameters(), lr=1e-3)
     losses = []
     for _ in range(60):

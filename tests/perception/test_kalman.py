@@ -50,6 +50,9 @@ def test_no_measurement_is_prediction_only_and_paper_matrices() -> None:
     kf.x[2:] = [0.5, -0.5]
     x = kf.step(np.full(10, np.nan))
     np.testing.assert_allclose(x, [1.01, 1.99, 0.5, -0.5])
+    F = np.array([[1, 0, 0.02, 0], [0, 1, 0, 0.02], [0, 0, 1, 0], [0, 0, 0, 1]])
+    Q = np.diag([0.01, 0.01, 0.2, 0.2])
+    np.testing.assert_allclose(kf.P, F @ (0.01 * np.eye(4)) @ F.T + Q, atol=1e-12)  # P = F P F^T + Q
     np.testing.assert_array_equal(np.diag(kf.Q), [0.01, 0.01, 0.2, 0.2])
     np.testing.assert_array_equal(np.diag(kf.R), [0.01] * 8 + [0.1, 0.1])
     H = measurement_matrix()

@@ -149,3 +149,25 @@ def test_step_rejects_wrong_shapes_and_unknown_backends() -> None:
         make_backend("cpu", world.model, 0)
     with pytest.raises(ValueError, match="unknown terrain"):
         World(WorldCfg(terrain=TerrainCfg(name="moon")), 1)
+
+
+def test_a_ball_set_rolling_rolls_on_without_slipping_whatever_its_orientation() -> None:
+    """place_ball_ahead gives the ball omega = z x v / r; with the wrong spin (or one in the
+    ball's turned frame) friction would brake it at once."""
+    world = quiet_world(2)
+    qpos = world.backend.qpos.clone()
+    c = world.index.ball_qpos.start
+    qpos[1, c + 3 : c + 7] = torch.tensor([math.cos(0.6), 0.3 * math.sin(0.6), 0.0, 0.95 * math.sin(0.6)])
+    qpos[1, c + 3 : c + 7] /= qpos[1, c + 3 : c + 7].norm()  # env 1: the ball turned about a tilted axis
+    world.backend.set_state(torch.arange(2), qpos, world.backend.qvel.clone())
+    heading = world.place_ball_ahead(np.arange(2), 0.8, 1.0, yaw_rad=np.array([math.pi / 2, 2.0]))
+    start = world.ball_vel_w[:, :2].double().numpy()
+    np.testing.assert_allclose(start, heading, atol=1e-9)
+    for _ in range(5):  # 0.1 s
+        world.step(stand(world))
+    vel = world.ball_vel_w[:, :2].double().numpy()
+    along = (vel * heading).sum(axis=1)
+    drag = float(world.randomizer.params.ball_drag[0, 0])
+    expected = math.exp(-drag * 0.1)  # a = -C_D v only: no friction braking
+    np.testing.assert_allclose(along, expected, atol=0.02)
+    assert np.abs(vel[:, 0] * heading[:, 1] - vel[:, 1] * heading[:, 0]).max() < 0.02  # no sideways drift

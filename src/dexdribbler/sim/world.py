@@ -313,6 +313,7 @@ class World:
         heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
         qpos[:, c + 2] = self._ball_rest_height(qpos[:, c : c + 2])
+        qpos[:, c + 3 : c + 7] = (1.0, 0.0, 0.0, 0.0)  # a free joint's spin is in its body frame: make it the world's
         qvel[:, v : v + 6] = 0.0
         _set_rolling(qvel, v, np.asarray(speed_mps, dtype=np.float64).reshape(-1, 1) * heading, self.cfg.ball.radius_m)
         self._modify_state(ids, qpos, qvel)
