@@ -37,7 +37,7 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str], text: s
 
 def test_bench_sim_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
     _one_line_error(capsys, ["bench", "sim", "--num-envs", "0"], "--num-envs must be >= 1, got 0")
-    _one_line_error(capsys, ["bench", "sim", "--env-threads", "0"], "--env-threads must be >= 1, got 0")
+    _one_line_error(capsys, ["bench", "sim", "--blocks", "0"], "--blocks must be >= 1, got 0")
     with pytest.raises(ValueError, match="--num-envs must be >= 1"):  # --debug: the exception itself
         main(["bench", "sim", "--num-envs", "0", "--debug"])
     with pytest.raises(SystemExit):

@@ -28,12 +28,10 @@ def test_replay_repeats_the_recorded_physics_calls_and_restores_the_state() -> N
     world.close()
 
 
-@pytest.mark.parametrize("raw", ["replay", "held"])
-def test_task_bench_runs_with_either_raw_method(raw: str) -> None:
-    result = run_bench_sim(BenchSimCfg(num_envs=8, threads=1, seconds=0.6, blocks=2, task=True, raw=raw))  # type: ignore[arg-type]
+def test_task_bench_runs_and_replays_the_task_loops_physics() -> None:
+    result = run_bench_sim(BenchSimCfg(num_envs=8, threads=1, seconds=0.6, blocks=2, task=True))
     assert result["env_steps_per_s"] > 0 and result["raw_env_steps_per_s"] > 0 and 0.05 < result["ratio"] < 20
     assert result["full_step_ms"] == pytest.approx(result["world_step_ms"] + result["outside_world_step_ms"])
-    assert result["settings"]["raw"] == raw
 
 
 def test_task_bench_measures_the_locomotion_task() -> None:
@@ -41,8 +39,3 @@ def test_task_bench_measures_the_locomotion_task() -> None:
     result = run_bench_sim(cfg)
     assert result["env_steps_per_s"] > 0 and result["settings"]["task_name"] == "locomotion"
     assert result["outside_world_step_ms"] > 0  # the task's own work was timed
-
-
-def test_bench_rejects_an_unknown_raw_method() -> None:
-    with pytest.raises(ValueError, match="--raw must be 'replay' or 'held', got 'warm'"):
-        run_bench_sim(BenchSimCfg(num_envs=8, raw="warm"))  # type: ignore[arg-type]

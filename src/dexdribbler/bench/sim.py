@@ -12,17 +12,12 @@ same run, in alternating blocks so that both see the same machine state:
   terminations and auto-reset).
 
 - ``raw``: the backend's plain batched stepping (:meth:`Backend.step`: the controls written,
-  ``mujoco.rollout`` of every env for ``substeps`` physics steps) and nothing else. With
-  ``--raw replay`` (default) each raw block replays the physics calls of the full block
-  before it: every call starts from the state and controls that call started from (the
-  state is written untimed between the timed calls, and put back afterwards), so both loops
-  simulate the same states with the same controls and differ only by the work around the
-  physics (on the warp backend the solver's warm start is not part of the recorded state).
-  ``--raw held`` is the method before 2026-12-13: raw steps carry on from the current state
-  with the last controls held; it never resets the robots nor kicks the ball, so it
-  simulates other states than the measured loop (on the task's benchmark, physics 2-4 %
-  slower than on the task's own states in most runs: the earlier ratios tended to be
-  too high, docs/task.md).
+  ``mujoco.rollout`` of every env for ``substeps`` physics steps) and nothing else. Each raw
+  block replays the physics calls of the full block before it: every call starts from the
+  state and controls that call started from (the state is written untimed between the timed
+  calls, and put back afterwards), so both loops simulate the same states with the same
+  controls and differ only by the work around the physics (on the warp backend the solver's
+  warm start is not part of the recorded state).
 
 Env-side torch math runs on one intra-op thread (``utils.threads``), as during rollouts.
 
@@ -66,9 +61,6 @@ class BenchSimCfg:
         blocks: alternating measuring blocks per loop (figures are medians over blocks).
         task: measure the full task step (``task_name``) instead of the world step.
         task_name: ``dribble`` or ``locomotion``: which task ``--task`` measures.
-        raw: what the raw loop simulates: ``replay`` the full loop's physics calls (same states
-            and controls), or ``held`` (carry on with the last controls; the earlier method).
-        env_threads: torch threads of the env-side tensor work (1, as in training's rollouts).
         compile: with ``--task``, compile the env's per-step math as training does
             (``utils/compile.py``; the compile happens in the warm-up, before the timed blocks).
         json: print one JSON object instead of a table.
@@ -83,8 +75,6 @@ class BenchSimCfg:
     blocks: int = 10
     task: bool = False
     task_name: Literal["dribble", "locomotion"] = "dribble"
-    raw: Literal["replay", "held"] = "replay"
-    env_threads: int = 1
     compile: bool = COMPILE_DEFAULT
     json: bool = False
 
@@ -124,10 +114,6 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         raise ValueError(f"--seconds must be > 0, got {cfg.seconds}")
     if cfg.blocks < 1:
         raise ValueError(f"--blocks must be >= 1, got {cfg.blocks}")
-    if cfg.env_threads < 1:
-        raise ValueError(f"--env-threads must be >= 1, got {cfg.env_threads}")
-    if cfg.raw not in ("replay", "held"):
-        raise ValueError(f"--raw must be 'replay' or 'held', got {cfg.raw!r}")
     threads = default_threads() if cfg.threads is None else cfg.threads
     world_cfg = WorldCfg(terrain=TerrainCfg(name=cfg.terrain))
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -156,7 +142,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     block_s = cfg.seconds / (2 * cfg.blocks)
     rates: dict[str, list[float]] = {"raw": [], "full": []}
     backend = world.backend
-    recorder = _PhysicsRecorder(backend, states=cfg.raw == "replay")
+    recorder = _PhysicsRecorder(backend)
     # a full block also ends after this many physics calls: the recorded states (about 0.5 kB
     # per env and call) stay below about 130 MB at any batch size
     max_calls = max(8, 262_144 // cfg.num_envs)
@@ -181,7 +167,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     full_time = {"s": 0.0, "steps": 0}
 
     # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
-    with torch_threads(cfg.env_threads), torch.inference_mode():
+    with torch_threads(1), torch.inference_mode():
         warmup_start = time.perf_counter()
         for i in range(3):  # warm-up: buffers, first contacts, the compile of the task's math
             full_step(i)
@@ -200,7 +186,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
             rates["full"].append(n * cfg.num_envs / elapsed)
             full_time["s"] += elapsed
             full_time["steps"] += n
-            raw_s = recorder.replay(substeps) if cfg.raw == "replay" else recorder.held(substeps, block_s)
+            raw_s = recorder.replay(substeps)
             rates["raw"].append(recorder.raw_steps * cfg.num_envs / raw_s)
     world.close()
     # each block pair ran back to back: the median of their ratios is robust to the
@@ -225,7 +211,7 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "measured": "task step" if cfg.task else "world step",
         "seconds": cfg.seconds,
         "unstable_resets": world.unstable_resets,
-        "env_torch_threads": cfg.env_threads,
+        "env_torch_threads": 1,
         "compiled": bool(cfg.task and env.math_compiled),
         "numpy": np.__version__,
         "settings": asdict(cfg),
@@ -246,12 +232,11 @@ def main(cfg: BenchSimCfg) -> dict[str, object]:
 
 
 class _PhysicsRecorder:
-    """Records the controls (and, with ``states``, the state) before each physics call of the
+    """Records the state and the controls before each physics call of the
     full loop and replays them as raw steps (see module docstring)."""
 
-    def __init__(self, backend: Backend, states: bool = True) -> None:
+    def __init__(self, backend: Backend) -> None:
         self.backend = backend
-        self.states = states
         self.calls: list[tuple[torch.Tensor, ...]] = []
         self.copy_s = 0.0
         self.raw_steps = 0
@@ -263,8 +248,7 @@ class _PhysicsRecorder:
         if self._recording:
             start = time.perf_counter()
             b = self.backend
-            state = (b.qpos.clone(), b.qvel.clone(), b.sim_time.clone()) if self.states else ()
-            self.calls.append((*state, ctrl.clone()))
+            self.calls.append((b.qpos.clone(), b.qvel.clone(), b.sim_time.clone(), ctrl.clone()))
             self.copy_s += time.perf_counter() - start
         self._step(ctrl, substeps)
 
@@ -280,8 +264,6 @@ class _PhysicsRecorder:
     def replay(self, substeps: int) -> float:
         """Every recorded call again from its own state; returns the timed seconds (physics
         calls only). The state after the full block is put back afterwards."""
-        if not self.states:
-            raise RuntimeError("this recorder keeps the controls only; make it with states=True to replay")
         b = self.backend
         ids = torch.arange(b.num_envs, device=b.device)
         after = (b.qpos.clone(), b.qvel.clone(), b.sim_time.clone())
@@ -296,15 +278,3 @@ class _PhysicsRecorder:
         b.set_state(ids, *after)
         self.raw_steps = len(self.calls)
         return elapsed
-
-    def held(self, substeps: int, seconds: float) -> float:
-        """Raw steps for ``seconds`` from the current state with the last controls (the earlier
-        method; the state carries on into the next full block); returns the seconds."""
-        ctrl = self.calls[-1][-1]
-        start, n = time.perf_counter(), 0
-        while time.perf_counter() - start < seconds:
-            self._step(ctrl, substeps)
-            n += 1
-        self.backend.synchronize()
-        self.raw_steps = n
-        return time.perf_counter() - start

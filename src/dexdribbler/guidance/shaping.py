@@ -11,7 +11,7 @@ foot near the ball is free to manoeuvre). Released code (``released``):
     r' = exp(-10 dt err / 0.02) (r + 2 dt exp(-|v_ref - v|^2 / 0.25)),
     err = sum_i (1 - near_i) |p_foot_i - p_RH_i|^2,  near_i: foot within 0.2 m of the ball centre.
 
-Which one the DexDribbler preset uses, and why: ``docs/guidance.md``.
+Which one the DexDribbler preset uses, and why: ``docs/task.md`` (Dynamic supervision).
 """
 
 from __future__ import annotations
