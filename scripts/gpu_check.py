@@ -62,7 +62,7 @@ def _equivalence(timeout_s: float) -> dict[str, object]:
 
 
 def _bench_sim(num_envs: int, seconds: float) -> dict[str, object]:
-    from dexdribbler.bench.sim import BenchSimCfg, run_bench_sim
+    from dexdribbler.sim.bench import BenchSimCfg, run_bench_sim
 
     r = run_bench_sim(BenchSimCfg(num_envs=num_envs, backend="warp", seconds=seconds, blocks=3))
     keys = ("env_steps_per_s", "raw_env_steps_per_s", "ratio", "physics_steps_per_s", "unstable_resets")

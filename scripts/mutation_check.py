@@ -174,7 +174,8 @@ FAULTS = (
           "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
     # independent audit (2026-12-20): written from the source alone, before running any test
     # sim
-    Fault("audit_quat_rotate_forward", S + "world.py", "return vec_w - w * t + torch.cross(xyz, t, dim=-1)",
+    Fault("audit_quat_rotate_forward", "src/dexdribbler/utils/rotations.py",
+          "return vec_w - w * t + torch.cross(xyz, t, dim=-1)",
           "return vec_w + w * t + torch.cross(xyz, t, dim=-1)",
           ("tests/sim/test_world.py", "tests/tasks/test_state.py")),
     Fault("audit_ball_spin_sign", S + "world.py", "qvel[:, v + 3] = -qvel[:, v + 1] / radius_m",

@@ -25,7 +25,7 @@ from typing import Any
 import torch
 
 import dexdribbler.tasks.env as env_module
-from dexdribbler.bench.sim import task_actions
+from dexdribbler.sim.bench import task_actions
 from dexdribbler.sim.cpu_backend import CpuBackend
 from dexdribbler.sim.world import World
 from dexdribbler.tasks.config import DribbleEnvCfg

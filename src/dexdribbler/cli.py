@@ -31,8 +31,6 @@ class Command:
 def _commands() -> dict[tuple[str, ...], Command]:
     from dexdribbler.bench.deploy import BenchDeployCfg
     from dexdribbler.bench.deploy import main as bench_deploy
-    from dexdribbler.bench.sim import BenchSimCfg
-    from dexdribbler.bench.sim import main as bench_sim
     from dexdribbler.bench.train import BenchTrainCfg
     from dexdribbler.bench.train import main as bench_train
     from dexdribbler.deploy.log import ReplayCfg, replay
@@ -62,6 +60,8 @@ def _commands() -> dict[tuple[str, ...], Command]:
     )
     from dexdribbler.play import PlayCfg
     from dexdribbler.play import main as play
+    from dexdribbler.sim.bench import BenchSimCfg
+    from dexdribbler.sim.bench import main as bench_sim
 
     return {
         ("train",): Command(TrainCfg, train, "train a method preset (PPO + context estimator) with checkpoints"),

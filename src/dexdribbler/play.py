@@ -146,9 +146,7 @@ def run_play(cfg: PlayCfg) -> Path | None:
     obs = env.get_observations()
 
     def sync() -> None:
-        data.qpos[:] = env.world.backend.qpos[0].cpu().numpy()
-        data.qvel[:] = env.world.backend.qvel[0].cpu().numpy()
-        mujoco.mj_forward(env.world.model, data)
+        env.world.copy_state_to(data, 0)
 
     script = None
     if cfg.dribble_and_stop:

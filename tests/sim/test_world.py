@@ -10,7 +10,8 @@ import torch
 
 from dexdribbler.sim.backend import make_backend
 from dexdribbler.sim.terrains import TerrainCfg
-from dexdribbler.sim.world import World, WorldCfg, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.sim.world import World, WorldCfg
+from dexdribbler.utils.rotations import quat_rotate_inverse, yaw_from_quat
 from tests.sim.helpers import quiet_world, stand
 
 

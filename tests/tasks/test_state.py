@@ -5,7 +5,8 @@ from dataclasses import fields
 
 import torch
 
-from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, read_snapshot, rotate_yaw, rotate_yaw_inverse
+from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, read_snapshot
+from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
 from tests.sim.helpers import quiet_world, stand
 
 

@@ -21,9 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dexdribbler.sim.world import quat_rotate_inverse, yaw_from_quat
 from dexdribbler.tasks.gait import GaitCfg, clock_inputs, foot_indices
-from dexdribbler.tasks.state import rotate_yaw_inverse
+from dexdribbler.utils.rotations import quat_rotate_inverse, rotate_yaw_inverse, yaw_from_quat
 
 FORMAT = "dexdribbler-policy-1"
 REQUIRED = (

@@ -24,7 +24,8 @@ from dexdribbler.perception.dataset import CAMERAS
 from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import Detection, MountedCamera
 from dexdribbler.sim.randomization import DomainRandCfg
-from dexdribbler.sim.world import World, WorldCfg, quat_rotate_inverse
+from dexdribbler.sim.world import World, WorldCfg
+from dexdribbler.utils.rotations import quat_rotate_inverse
 
 
 @dataclass
@@ -143,12 +144,7 @@ class SimRobot:
     def send(self, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
         kp, kd = np.broadcast_to(kp, targets_rad.shape), np.broadcast_to(kd, targets_rad.shape)
         if not (np.array_equal(kp, self._gains[0]) and np.array_equal(kd, self._gains[1])):
-            ids = torch.zeros(1, dtype=torch.long)
-            self.world.backend.set_model_fields(ids, [
-                ("actuator_gainprm", (slice(None), 0), kp[None].copy()),
-                ("actuator_biasprm", (slice(None), 1), -kp[None].copy()),
-                ("actuator_biasprm", (slice(None), 2), -kd[None].copy()),
-            ])  # fmt: skip
+            self.world.set_pd_gains(np.zeros(1, dtype=np.int64), kp, kd)
             self._gains = (kp.copy(), kd.copy())
         self.world.step(torch.as_tensor(targets_rad, dtype=torch.float64)[None])
 

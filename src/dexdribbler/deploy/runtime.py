@@ -324,7 +324,7 @@ def dribble_and_stop_verdict(a: dict[str, np.ndarray], dt_s: float) -> dict[str,
     carried at least half the commanded 5 m before the stop) and the ball's forward distance;
     empty when the run is too short or the truth unknown."""
     from dexdribbler.eval.experiments import stop_verdict
-    from dexdribbler.sim.world import yaw_from_quat
+    from dexdribbler.utils.rotations import yaw_from_quat
 
     policy = np.flatnonzero(a["mode"] >= 1)
     (t_stop, _, _), (t_go, speed, _) = SCRIPTS["dribble-and-stop"][1], SCRIPTS["dribble-and-stop"][0]

@@ -92,10 +92,7 @@ class _Cameras:
         self.slots = [wire.ImageSlot(name, shape, create=False) for name in cfg.shm_names]
 
     def publish(self, camera: int, time_s: float) -> None:
-        backend = self.world.backend
-        self.data.qpos[:] = backend.qpos[0].cpu().numpy()
-        self.data.qvel[:] = backend.qvel[0].cpu().numpy()
-        self._mj.mj_forward(self.world.model, self.data)
+        self.world.copy_state_to(self.data, 0)
         self.slots[camera].write(self.renderers[camera].render(self.data), time_s)
 
     def close(self) -> None:

@@ -74,9 +74,7 @@ def run_circle(spec: PolicySpec, drag: float, num_runs: int, seed: int, laps: fl
     omega = speed_mps / radius_m
     duration = laps * 2 * math.pi / omega
     env = make_eval_env(spec, "flat", num_runs, seed, duration)
-    env.world.randomizer.params.ball_drag[:] = drag
-    env.world.randomizer.apply_drag(env.world.backend, env.world.all_envs())
-    env.world.randomizer.mark_changed(env.world.all_envs())
+    env.world.set_ball_drag(env.world.all_envs(), drag)
     set_ball_ahead(env, 0.35)
     env.reset_history()
     policy = load_eval_policy(spec, env, seed)

@@ -32,7 +32,8 @@ from tensordict import TensorDict
 
 from dexdribbler.guidance.feedback import saturate
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.state import read_snapshot, rotate_yaw_inverse
+from dexdribbler.tasks.state import read_snapshot
+from dexdribbler.utils.rotations import rotate_yaw_inverse
 
 PREFIX = "guided:"
 PUSHER = "pusher:"

@@ -109,7 +109,7 @@ def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | 
     )  # fmt: skip
     alg.estimator_slices = estimator_groups(env.observation_layout()["estimator"])
     if p.symmetry_augmentation or p.mirror_loss_coef > 0:
-        check_symmetric_ranges(env.world.randomizer.cfg)
+        check_symmetric_ranges(env.world.cfg.randomization)
         widths = {group: value.shape[-1] for group, value in obs.items()}
         alg.symmetry = Symmetry(
             env, MirrorAugmentation(env.observation_layout(), widths), use_data_augmentation=p.symmetry_augmentation,
@@ -320,7 +320,7 @@ class Trainer:
         handlers = self._catch_stop_signals()
         while self.iteration < cfg.iterations and not self._stop_signal:
             t0 = time.perf_counter()
-            self.env.world.randomizer.scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
+            self.env.world.dr_scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
             self.env.command_scale = self._command_scale()
             stats.begin()
             self.alg.actor_frozen = self.iteration < self.critic_warmup
@@ -334,7 +334,7 @@ class Trainer:
             row["steps_per_s"] = steps_per_it / (t2 - t0)
             row["learning_rate"] = self.alg.learning_rate
             row["action_std"] = float(self.alg.actor.output_std.detach().mean())
-            row["dr_scale"] = self.env.world.randomizer.scale
+            row["dr_scale"] = self.env.world.dr_scale
             row["command_scale"] = self.env.command_scale
             row["wall_s"] = (self.rows[-1]["wall_s"] if self.rows else 0.0) + (t2 - t0)
             self.rows.append(row)

@@ -36,9 +36,9 @@ from dexdribbler.perception.detector import FLIP_TEST, BallDetector
 from dexdribbler.perception.kalman import KalmanCfg
 from dexdribbler.perception.observer import BallObserver, MountedCamera
 from dexdribbler.perception.pipeline import MEASUREMENTS, PerceptionPipeline, fuse
-from dexdribbler.sim.world import quat_rotate_inverse
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
+from dexdribbler.utils.rotations import quat_rotate_inverse
 
 
 @dataclass

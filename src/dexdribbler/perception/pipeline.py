@@ -19,8 +19,8 @@ from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.kalman import KalmanCfg
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.perception.render import FisheyeRenderer, mask_box
-from dexdribbler.sim.world import quat_rotate_inverse
 from dexdribbler.tasks.env import DribbleEnv
+from dexdribbler.utils.rotations import quat_rotate_inverse
 
 MEASUREMENTS: tuple[str, ...] = (
     "viewing_angle_front",
@@ -85,10 +85,7 @@ class PerceptionPipeline:
                        "cut_at_border": 0}  # fmt: skip
 
     def _set_state(self, env_id: int) -> None:
-        backend = self.env.world.backend
-        self.data.qpos[:] = backend.qpos[env_id].cpu().numpy()
-        self.data.qvel[:] = backend.qvel[env_id].cpu().numpy()
-        self._mj.mj_forward(self.env.world.model, self.data)
+        self.env.world.copy_state_to(self.data, env_id)
 
     def _detect(self, renderer: FisheyeRenderer) -> Detection | None:
         """This camera's detection (full-resolution px); counts hidden, missed and false boxes
@@ -111,7 +108,7 @@ class PerceptionPipeline:
     def perceive(self, env_id: int) -> dict[str, object]:
         """Render, detect, drop and fuse for one env; returns the estimate and the measurements."""
         self._set_state(env_id)
-        rate = float(self.env.world.randomizer.params.camera_frame_rate[env_id, 0])
+        rate = float(self.env.world.dr_params.camera_frame_rate[env_id, 0])
         detections = []
         for renderer in self.renderers:
             self.counts["frames"] += 1

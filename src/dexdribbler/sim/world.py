@@ -19,11 +19,12 @@ import torch
 
 from dexdribbler.sim.backend import Backend, make_backend
 from dexdribbler.sim.ball import BallCfg
-from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer, restitution_solref
+from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer, DRParams, restitution_solref
 from dexdribbler.sim.restitution import BounceSwitch
 from dexdribbler.sim.robots import RobotSpec, get_robot
 from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
 from dexdribbler.sim.terrains import Terrain, TerrainCfg, make_terrain
+from dexdribbler.utils.rotations import quat_rotate_inverse, yaw_from_quat
 from dexdribbler.utils.vectors import vector_norms
 
 
@@ -80,19 +81,6 @@ def settled_standing(
     for _ in range(round(seconds / m.opt.timestep)):
         mujoco.mj_step(m, data)
     return float(data.qpos[b + 2] - ground_m), np.array(data.qpos[index.joint_qpos])
-
-
-def quat_rotate_inverse(quat_wxyz: torch.Tensor, vec_w: torch.Tensor) -> torch.Tensor:
-    """Rotate world vectors into the frame of unit quaternions (w, x, y, z): R^T v."""
-    w, xyz = quat_wxyz[..., :1], quat_wxyz[..., 1:]
-    t = 2.0 * torch.cross(xyz, vec_w, dim=-1)
-    return vec_w - w * t + torch.cross(xyz, t, dim=-1)
-
-
-def yaw_from_quat(quat_wxyz: torch.Tensor) -> torch.Tensor:
-    """Heading (rad) of unit quaternions (w, x, y, z)."""
-    w, x, y, z = quat_wxyz.unbind(-1)
-    return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class World:
@@ -243,6 +231,46 @@ class World:
     @property
     def sim_time_s(self) -> torch.Tensor:
         return self.backend.sim_time
+
+    # ------------------------------------------------------------------ verbs for other modules
+    @property
+    def dr_params(self) -> DRParams:
+        """Every env's sampled DR parameters (read them; change them through the verbs here)."""
+        return self.randomizer.params
+
+    @property
+    def dr_scale(self) -> float:
+        """Width of the DR ranges and perturbations (a curriculum's factor; 1: the full ranges)."""
+        return self.randomizer.scale
+
+    @dr_scale.setter
+    def dr_scale(self, value: float) -> None:
+        self.randomizer.scale = value
+
+    def set_ball_drag(self, env_ids: np.ndarray, drag: float | np.ndarray) -> None:
+        """Give the balls of ``env_ids`` the drag coefficient C_D (1/s) until their next reset."""
+        ids = np.asarray(env_ids, dtype=np.int64)
+        self.randomizer.params.ball_drag[ids] = np.asarray(drag, dtype=np.float64).reshape(-1, 1)
+        self.randomizer.apply_drag(self.backend, ids)
+        self.randomizer.mark_changed(ids)
+
+    def set_pd_gains(self, env_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        """PD gains (joints,) or (len(env_ids), joints) of the position actuators of ``env_ids``."""
+        ids = torch.as_tensor(np.asarray(env_ids, dtype=np.int64))
+        n, joints = len(ids), self.robot.num_joints
+        kp, kd = (np.broadcast_to(np.asarray(g, dtype=np.float64), (n, joints)).copy() for g in (kp, kd))
+        self.backend.set_model_fields(ids, [
+            ("actuator_gainprm", (slice(None), 0), kp),
+            ("actuator_biasprm", (slice(None), 1), -kp),
+            ("actuator_biasprm", (slice(None), 2), -kd),
+        ])  # fmt: skip
+
+    def copy_state_to(self, data: mujoco.MjData, env_id: int) -> None:
+        """Env ``env_id``'s positions and velocities into ``data`` (a viewer's or a renderer's),
+        with its kinematics recomputed (``mj_forward``)."""
+        data.qpos[:] = self.backend.qpos[env_id].cpu().numpy()
+        data.qvel[:] = self.backend.qvel[env_id].cpu().numpy()
+        mujoco.mj_forward(self.model, data)
 
     # ------------------------------------------------------------------ reset
     def all_envs(self) -> np.ndarray:

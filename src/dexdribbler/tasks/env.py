@@ -36,16 +36,9 @@ from dexdribbler.tasks.observations import (
     prediction_gains,
     scale_vector,
 )
-from dexdribbler.tasks.state import (
-    Kinematics,
-    Snapshot,
-    read_kinematics,
-    rotate_yaw,
-    rotate_yaw_inverse,
-    snapshot_fields,
-    snapshot_inputs,
-)
+from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, snapshot_fields, snapshot_inputs
 from dexdribbler.utils.compile import MaybeCompiled
+from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
 
 Tensors = dict[str, torch.Tensor]

@@ -13,7 +13,6 @@ printed (``dexdribbler describe``) and exported with a policy.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -96,7 +95,3 @@ def predicted_ball_positions(
     """Ball positions k = 1..steps control steps ahead under a = -C_D v (paper Eq. 1), (N, 3 steps):
     p(t + k dt) = p + v (1 - exp(-C_D k dt)) / C_D, which tends to p + v k dt as C_D -> 0."""
     return predict_with_gains(ball_pos_b, ball_vel_b, prediction_gains(drag, dt_s, steps))
-
-
-def wrap_to_pi(angle: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi

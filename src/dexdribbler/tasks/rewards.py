@@ -16,7 +16,7 @@ from typing import Literal
 
 import torch
 
-from dexdribbler.tasks.observations import wrap_to_pi
+from dexdribbler.utils.rotations import wrap_to_pi
 from dexdribbler.utils.vectors import planar_norm
 
 

@@ -12,7 +12,8 @@ import numpy as np
 import torch
 
 from dexdribbler.sim.scene import SceneIndex
-from dexdribbler.sim.world import World, quat_rotate_inverse, yaw_from_quat
+from dexdribbler.sim.world import World
+from dexdribbler.utils.rotations import quat_rotate_inverse, rotate_yaw_inverse, yaw_from_quat
 from dexdribbler.utils.vectors import vector_norms
 
 
@@ -55,32 +56,6 @@ class Snapshot(Kinematics):
         of them for a :class:`Snapshot`, the kinematic ones for :class:`Kinematics`."""
         for f in fields(rows):
             getattr(self, f.name)[ids] = getattr(rows, f.name)
-
-
-def rotate_xy(angle: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
-    """xy vectors (N, ..., 2) turned by ``angle`` (N,) or (N, 1, ...) rad: x' + i y' = e^(i angle) (x + i y),
-    one complex product (fewer operations than the cos/sin form on the CPU, eagerly); compiled
-    (``utils/compile.py``), x' = x cos - y sin, y' = x sin + y cos, which fuses."""
-    if torch.compiler.is_compiling():
-        angle = angle.reshape(*angle.shape, *([1] * (vec_xy.dim() - 1 - angle.dim())))
-        cos, sin = torch.cos(angle), torch.sin(angle)
-        x, y = vec_xy[..., 0], vec_xy[..., 1]
-        return torch.stack([x * cos - y * sin, x * sin + y * cos], dim=-1)
-    turn = torch.polar(torch.ones_like(angle), angle)
-    turn = turn.reshape(*turn.shape, *([1] * (vec_xy.dim() - 1 - turn.dim())))
-    if not vec_xy.is_contiguous() or vec_xy.storage_offset() % 2:  # a complex view needs aligned pairs
-        vec_xy = vec_xy.clone(memory_format=torch.contiguous_format)
-    return torch.view_as_real(torch.view_as_complex(vec_xy) * turn)
-
-
-def rotate_yaw_inverse(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
-    """World xy vectors into the yaw frame, R(-yaw) v; vec_xy (N, ..., 2), yaw (N,)."""
-    return rotate_xy(-yaw, vec_xy)
-
-
-def rotate_yaw(yaw: torch.Tensor, vec_xy: torch.Tensor) -> torch.Tensor:
-    """Yaw-frame xy vectors (N, ..., 2) into the world frame, R(yaw) v."""
-    return rotate_xy(yaw, vec_xy)
 
 
 def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from dexdribbler.bench.sim import BenchSimCfg, _PhysicsRecorder, run_bench_sim
+from dexdribbler.sim.bench import BenchSimCfg, _PhysicsRecorder, run_bench_sim
 from tests.sim.helpers import quiet_world
 
 
