@@ -18,10 +18,10 @@ import json
 import tempfile
 from pathlib import Path
 
+from dexdribbler.learning.build import make_env
 from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor, train_cfg_from_state
 from dexdribbler.learning.export import export_onnx
 from dexdribbler.learning.policy_file import write_policy_file
-from dexdribbler.learning.runner import make_env
 from dexdribbler.utils.atomic import write_json_atomic
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "src" / "dexdribbler" / "pretrained"

@@ -80,8 +80,8 @@ def _make_env(cfg: PlayCfg):
     if not cfg.checkpoint or cfg.policy.startswith("guided:"):
         env_cfg = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=cfg.terrain)))
         return DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
+    from dexdribbler.learning.build import make_env
     from dexdribbler.learning.checkpoint import load_checkpoint, train_cfg_from_state
-    from dexdribbler.learning.runner import make_env
 
     train_cfg = train_cfg_from_state(load_checkpoint(cfg.checkpoint), terrain=cfg.terrain)
     return make_env(train_cfg, 1, seed=cfg.seed, threads=1)

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import torch
 
+from dexdribbler.learning.build import build_algorithm
 from dexdribbler.learning.config import ModelCfg, TrainCfg, env_cfg_for
-from dexdribbler.learning.runner import Trainer, build_algorithm
+from dexdribbler.learning.runner import Trainer
 from dexdribbler.tasks.env import DribbleEnv
 from tests.learning.helpers import SMALL_MODEL, tiny_cfg
 

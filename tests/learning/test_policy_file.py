@@ -61,8 +61,8 @@ def test_pretrained_names_are_verified_against_the_manifest(monkeypatch: pytest.
 
 @pytest.mark.parametrize("name", sorted(policy_file.manifest()))
 def test_every_shipped_policy_verifies_loads_and_acts_in_its_task(name: str) -> None:
+    from dexdribbler.learning.build import make_env
     from dexdribbler.learning.checkpoint import load_checkpoint, load_policy, train_cfg_from_state
-    from dexdribbler.learning.runner import make_env
 
     entry = policy_file.manifest()[name]
     assert entry["command"] and entry["figures"] and entry["iteration"] >= 1

@@ -102,7 +102,7 @@ def test_train_config_errors_name_the_value(tmp_path: Path) -> None:
 
 
 def test_domain_randomisation_and_command_curricula_widen_with_the_iterations(tmp_path: Path) -> None:
-    from dexdribbler.learning.runner import curriculum_scale as scale
+    from dexdribbler.learning.build import curriculum_scale as scale
 
     assert scale(7, 0) == 1.0 and scale(0, 4) == 0.0 and scale(2, 4) == 0.5 and scale(9, 4) == 1.0
     assert scale(0, 4, 0.2) == pytest.approx(0.2) and scale(2, 4, 0.2) == pytest.approx(0.6) and scale(5, 4, 0.2) == 1.0

@@ -123,7 +123,7 @@ def train_cfg_from_state(state: dict[str, Any], **overrides: Any):
 
 def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):
     """The checkpoint's actor (with estimator and normalisers), built for ``env``, in eval mode."""
-    from dexdribbler.learning.runner import build_algorithm
+    from dexdribbler.learning.build import build_algorithm
 
     cfg = train_cfg_from_state(state, num_envs=env.num_envs, device=device)
     check_compatible(state, cfg.method, env.observation_layout(), path)

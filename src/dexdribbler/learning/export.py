@@ -123,8 +123,8 @@ class ExportCfg:
 
 
 def main(cfg: ExportCfg) -> None:
+    from dexdribbler.learning.build import make_env
     from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor, train_cfg_from_state
-    from dexdribbler.learning.runner import make_env
 
     state = load_checkpoint(cfg.checkpoint)
     train_cfg = train_cfg_from_state(state, num_envs=1, device="cpu")
