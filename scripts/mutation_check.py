@@ -193,7 +193,7 @@ FAULTS = (
     # tasks
     Fault("audit_foot_xy_yaw_turned_back", T + "state.py",
           '"foot_xy_yaw": rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),',
-          '"foot_xy_yaw": rotate_yaw(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),',
+          '"foot_xy_yaw": rotate_yaw_inverse(-yaw, foot_pos[..., :2] - base_pos[:, None, :2]),',
           ("tests/tasks/test_state.py", "tests/tasks/test_wiring.py")),
     Fault("audit_gait_pace_not_trot", T + "gait.py",
           "offsets = _constant((0.0, cfg.phase, cfg.phase, 0.0), g.dtype, g.device)",

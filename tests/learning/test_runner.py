@@ -113,8 +113,10 @@ def test_domain_randomisation_and_command_curricula_widen_with_the_iterations(tm
     assert [r["dr_scale"] for r in rows] == [0.0, 0.5, 1.0]
     assert [r["command_scale"] for r in rows] == pytest.approx([0.4, 0.7, 1.0])
     assert trainer.env.world.randomizer.scale == 1.0 and trainer.env.command_scale == 1.0
-    first = Trainer(dataclasses.replace(cfg, run_name="first"), quiet=True).env  # the first episodes' commands
-    assert first.command_scale == pytest.approx(0.4) and first.command_w.abs().max() <= 0.4 * 1.5 + 1e-6
+    first = Trainer(dataclasses.replace(cfg, run_name="first"), quiet=True)  # the first episodes' commands
+    assert first.env.command_scale == pytest.approx(0.4) and first.env.command_w.abs().max() <= 0.4 * 1.5 + 1e-6
+    first.close()
+    trainer.close()
     with pytest.raises(ValueError, match="--dr-curriculum-iterations must be >= 0, got -1"):
         tiny_cfg(tmp_path, dr_curriculum_iterations=-1)
     with pytest.raises(ValueError, match="--command-curriculum-start must be in"):
@@ -133,7 +135,7 @@ def test_the_command_scale_shrinks_every_new_command_of_both_tasks() -> None:
     moving = ~slow & (full.norm(dim=-1) >= 0.2)
     assert torch.allclose(half[moving], 0.5 * full[moving])
     loco = sample_velocity_commands(4096, VelocityCommandCfg(), torch.Generator().manual_seed(3), scale=0.5)
-    assert loco[:, :2].abs().max() <= 0.5 + 1e-6 and loco[:, 2].abs().max() > 0.2
+    assert loco[:, :2].abs().max() <= 0.5 + 1e-6 and 0.45 < loco[:, 2].abs().max() <= 0.5 + 1e-6  # yaw rate too
 
 
 def test_random_episode_start_spreads_the_episode_clocks(tmp_path: Path) -> None:
@@ -149,16 +151,20 @@ def test_random_episode_start_spreads_the_episode_clocks(tmp_path: Path) -> None
 def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
     from dexdribbler.guidance.feedback import GuidanceCfg
     from dexdribbler.learning.checkpoint import config_dict, train_cfg_from_state
-    from dexdribbler.tasks.commands import KickoffCfg
+    from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
     from dexdribbler.tasks.rewards import RewardCfg, RewardScales
 
     rewards = RewardCfg(scales=RewardScales(dribbling_robot_ball_vel=4.0))
+    commands = CommandCfg(vel_range_mps=(-0.5, 0.5), resample_interval_s=5.0)
     cfg = tiny_cfg(tmp_path, kickoff=KickoffCfg(fraction=0.5, ball_speed_fraction=1.0),
-                   guidance=GuidanceCfg(max_speed_mps=2.0), rewards=rewards, dr_curriculum_iterations=3)  # fmt: skip
+                   guidance=GuidanceCfg(max_speed_mps=2.0), rewards=rewards, dr_curriculum_iterations=3,
+                   commands=commands, command_curriculum_iterations=4, command_curriculum_start=0.6,
+                   random_episode_start=True)  # fmt: skip
     rebuilt = train_cfg_from_state({"train_cfg": config_dict(cfg)}, num_envs=1)
     assert rebuilt == dataclasses.replace(cfg, num_envs=1)
     trainer = Trainer(cfg, quiet=True)  # the training options reach the env
     assert trainer.env.cfg.rewards.scales.dribbling_robot_ball_vel == 4.0
     assert trainer.env.cfg.kickoff.ball_speed_fraction == 1.0
+    assert trainer.env.cfg.commands == commands and trainer.env.command_w.abs().max() <= 0.6 * 0.5 + 1e-6
     older = {k: v for k, v in config_dict(cfg).items() if k not in ("kickoff", "guidance")}  # an older checkpoint
     assert train_cfg_from_state({"train_cfg": older}).guidance == TrainCfg().guidance != cfg.guidance

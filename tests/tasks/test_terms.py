@@ -79,6 +79,9 @@ def test_task_reward_terms() -> None:
     assert resting.tolist() == pytest.approx([1.0 - 0.1 / 0.3, 1.0])
     assert R.dribbling_ball_vel_linear(slow[1:], torch.tensor([[0.3, 0.0, 0.0]]), 0.3).item() == pytest.approx(0.0)
     assert R.RewardScales().dribbling_ball_vel_linear == 0.0
+    with pytest.raises(ValueError, match=r"dribbling-ball-vel-linear needs --rewards\.combination additive"):
+        R.RewardCfg(scales=R.RewardScales(dribbling_ball_vel_linear=1.0))
+    R.RewardCfg(scales=R.RewardScales(dribbling_ball_vel_linear=1.0), combination="additive")
 
 
 def test_gait_and_penalty_terms() -> None:

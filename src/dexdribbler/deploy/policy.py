@@ -111,7 +111,7 @@ class RobotState:
 
 
 def rotate_inverse(quat_wxyz: np.ndarray, vec_w: np.ndarray) -> np.ndarray:
-    """R(q)^T v: a world vector in the body frame (``sim/world.quat_rotate_inverse``)."""
+    """R(q)^T v: a world vector in the body frame (``utils/rotations.quat_rotate_inverse``)."""
     return quat_rotate_inverse(torch.from_numpy(quat_wxyz), torch.from_numpy(vec_w)).numpy()
 
 

@@ -83,7 +83,7 @@ class _Cameras:
         from dexdribbler.perception.observer import MountedCamera
         from dexdribbler.perception.render import FisheyeRenderer
 
-        self._mj, self.world = mujoco, robot.world
+        self.world = robot.world
         self.data = mujoco.MjData(self.world.model)
         mounts = [MountedCamera.from_robot(self.world.robot, n, FisheyeCamera()) for n in CAMERAS]
         self.renderers = [FisheyeRenderer(self.world.model, m, n, cfg.face_px, cfg.image_scale)

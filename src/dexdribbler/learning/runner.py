@@ -116,8 +116,9 @@ class Trainer:
                     f"--iterations {cfg.iterations} is not above the checkpoint's iteration {self.iteration}: "
                     "nothing to train (--iterations is the total to reach)"
                 )
-        if cfg.command_curriculum_iterations:  # the first episodes' commands from the curriculum too
+        if cfg.command_curriculum_iterations:  # the first episodes' commands (and DR) from the curricula too
             self.env.command_scale = self._command_scale()
+            self.env.world.dr_scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
             self.env.reset_all()
         if cfg.random_episode_start:
             self.env.desynchronise_episodes()

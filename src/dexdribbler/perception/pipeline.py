@@ -65,7 +65,6 @@ class PerceptionPipeline:
     ) -> None:  # fmt: skip
         import mujoco
 
-        self._mj = mujoco
         self.env, self.detector = env, detector
         world = env.world
         self.data = mujoco.MjData(world.model)

@@ -92,6 +92,12 @@ class RewardCfg:
         for name in (*positive, "linear_min_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        if self.scales.dribbling_ball_vel_linear > 0 and self.combination != "additive":
+            raise ValueError(
+                "--rewards.scales.dribbling-ball-vel-linear needs --rewards.combination additive: the term is "
+                "negative without bound for a ball moving the wrong way, and in r_pos exp(r_neg / sigma) a negative "
+                "r_pos turns the penalties into rewards"
+            )
         if self.combination not in ("multiplicative", "additive"):
             raise ValueError(f"--rewards.combination must be multiplicative or additive, got {self.combination!r}")
         if not 0 < self.soft_joint_limit <= 1:
@@ -171,7 +177,8 @@ def dribbling_ball_vel_linear(command_w: torch.Tensor, ball_vel_w: torch.Tensor,
     Not in the DribbleBot set. The set's Gaussian ``dribbling_ball_vel`` (sigma 0.25) pays a
     resting ball 84 % of its maximum under a 0.3 m/s command and 7 % under 1.15 m/s; this term
     is linear in the evaluation's absolute tracking error (ATE, ``eval/experiments.py``) and
-    pays standing nothing at any commanded speed (docs/experiments/2026-12-20-dribbling-curriculum.md)."""
+    pays standing nothing at any commanded speed (docs/experiments/2026-12-20-dribbling-curriculum.md).
+    Unbounded below, so it is accepted only with the additive combination (``RewardCfg``)."""
     error = planar_norm(command_w - ball_vel_w[:, :2])
     return 1.0 - error / planar_norm(command_w).clamp_min(min_speed_mps)
 
