@@ -292,6 +292,10 @@ def main() -> None:
             survived.append(f.name)
     print(f"\nscore: {len(faults) - len(survived)} of {len(faults)} planted faults caught"
           f" ({(len(faults) - len(survived)) / len(faults):.0%}); survived: {survived or 'none'}")  # fmt: skip
+    for folder in sorted({f.path.split("/")[2] for f in faults}):  # src/dexdribbler/<folder>/...
+        planted = [f for f in faults if f.path.split("/")[2] == folder]
+        caught = sum(f.name not in survived for f in planted)
+        print(f"  {folder + '/':<12} {caught} of {len(planted)}")
 
 
 if __name__ == "__main__":
