@@ -1,6 +1,6 @@
 """Plant named faults in the critical modules one at a time and check that the tests notice.
 
-    python scripts/mutation_check.py             # every fault, about 20 minutes on 2 cores
+    python scripts/mutation_check.py             # every fault, about 15 minutes on 2 cores
     python scripts/mutation_check.py --list      # the faults
     python scripts/mutation_check.py --only noise_removed frame_unrotated
 
