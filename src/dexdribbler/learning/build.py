@@ -45,6 +45,12 @@ def curriculum_scale(iteration: int, curriculum_iterations: int, start: float = 
     return start + (1.0 - start) * min(1.0, iteration / curriculum_iterations)
 
 
+def apply_curricula(env: DribbleEnv, cfg: TrainCfg, iteration: int) -> None:
+    """Set the env's DR and command widths for ``iteration`` from ``cfg``'s curricula."""
+    env.world.dr_scale = curriculum_scale(iteration, cfg.dr_curriculum_iterations)
+    env.command_scale = curriculum_scale(iteration, cfg.command_curriculum_iterations, cfg.command_curriculum_start)
+
+
 def resolve_actor_input(cfg: TrainCfg) -> TrainCfg:
     """``cfg`` with ``--model.actor-input auto`` made concrete: the actor input of the run's
     source (``--resume``, else ``--init``), ``history`` (the paper's) without one."""

@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from dexdribbler.learning.build import curriculum_scale
+from dexdribbler.learning.build import apply_curricula
 from dexdribbler.learning.config import TrainCfg
 from dexdribbler.learning.policy_file import write_policy_file
 from dexdribbler.learning.runner import Trainer
@@ -129,11 +129,7 @@ def run_distill(cfg: DistillCfg) -> Path:
         start = time.time()
         for it in range(iterations):
             t0, share = time.time(), beta(it, cfg.teacher_iterations)
-            # the curricula of --train.* as in training (learning/runner.py)
-            env.world.dr_scale = curriculum_scale(it, train.dr_curriculum_iterations)
-            env.command_scale = curriculum_scale(
-                it, train.command_curriculum_iterations, train.command_curriculum_start
-            )
+            apply_curricula(env, train, it)  # those of --train.*, as in training
             error = 0.0
             actor.eval()
             with torch.no_grad():  # not inference mode: the recorded tensors feed the update

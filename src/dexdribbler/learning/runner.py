@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dexdribbler.learning.build import build_algorithm, curriculum_scale, make_env, resolve_actor_input
+from dexdribbler.learning.build import apply_curricula, build_algorithm, make_env, resolve_actor_input
 from dexdribbler.learning.checkpoint import (
     CheckpointError,
     check_compatible,
@@ -117,8 +117,7 @@ class Trainer:
                     "nothing to train (--iterations is the total to reach)"
                 )
         if cfg.command_curriculum_iterations:  # the first episodes' commands (and DR) from the curricula too
-            self.env.command_scale = self._command_scale()
-            self.env.world.dr_scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
+            apply_curricula(self.env, cfg, self.iteration)
             self.env.reset_all()
         if cfg.random_episode_start:
             self.env.desynchronise_episodes()
@@ -232,8 +231,7 @@ class Trainer:
         handlers = self._catch_stop_signals()
         while self.iteration < cfg.iterations and not self._stop_signal:
             t0 = time.perf_counter()
-            self.env.world.dr_scale = curriculum_scale(self.iteration, cfg.dr_curriculum_iterations)
-            self.env.command_scale = self._command_scale()
+            apply_curricula(self.env, cfg, self.iteration)
             stats.begin()
             self.alg.actor_frozen = self.iteration < self.critic_warmup
             obs = self.collect(obs, stats)
@@ -272,10 +270,6 @@ class Trainer:
                       f"dexdribbler train --resume {self.run_dir / 'last.pt'} ...", flush=True)  # fmt: skip
             raise SystemExit(128 + self._stop_signal)
         return self.rows
-
-    def _command_scale(self) -> float:
-        cfg = self.cfg
-        return curriculum_scale(self.iteration, cfg.command_curriculum_iterations, cfg.command_curriculum_start)
 
     def _catch_stop_signals(self) -> dict[int, Any]:
         """SIGINT and SIGTERM end the run after the current iteration (checkpoint, curves, exit
