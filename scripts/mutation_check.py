@@ -52,10 +52,11 @@ FAULTS = (
           'causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & failed',
           ("tests/tasks/test_wiring.py",)),
     # observation noise and groups
-    Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s"),',
-          'ObsTerm("joint_vel", 12, 0.05, 0.0, "rad/s"),', ("tests/tasks/test_wiring.py",)),
-    Fault("noise_in_critic", T + "env.py", "critic = self._critic(clean, s, params).clamp_(-clip, clip)",
-          "critic = self._critic(noisy, s, params).clamp_(-clip, clip)", ("tests/tasks/test_wiring.py",)),
+    Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s",',
+          'ObsTerm("joint_vel", 12, 0.05, 0.0, "rad/s",', ("tests/tasks/test_wiring.py",)),
+    Fault("noise_in_critic", T + "env.py",
+          "critic = torch.cat([clean, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)",
+          "critic = torch.cat([noisy, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)", ("tests/tasks/test_wiring.py",)),
     Fault("ball_lag_ignored", T + "env.py", "lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])",
           "lagged = ball_pos_in_body(self.ball_history_b[:, 0, :3])", ("tests/tasks/test_env.py",)),
     # PPO and the estimator
@@ -107,9 +108,9 @@ FAULTS = (
     Fault("resume_forgets_episode_stats", L + "runner.py",
           'self.stats.load_state_dict(state["episode_stats"])', "pass", ("tests/learning/test_runner.py",)),
     # the command the policy sees, the guided baseline, the shaping's free feet
-    Fault("command_left_in_world_frame", T + "env.py",
-          "return [self.ball_observed_b, rotate_yaw_inverse(s.yaw, self.command_w)]",
-          "return [self.ball_observed_b, self.command_w]", ("tests/tasks/test_wiring.py",)),
+    Fault("command_left_in_world_frame", T + "dribbling.py",
+          "get=lambda c: rotate_yaw_inverse(c.s.yaw, c.env.command_w)),",
+          "get=lambda c: c.env.command_w),", ("tests/tasks/test_wiring.py",)),
     Fault("planner_v_ref_unrotated", G + "planner.py", "v_yaw = saturate(rotate_yaw_inverse(yaw, v_ref_w), 1.0)",
           "v_yaw = saturate(v_ref_w, 1.0)", ("tests/guidance/test_planner.py",)),
     Fault("shaping_free_foot_radius_dropped", G + "shaping.py",

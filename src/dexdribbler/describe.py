@@ -31,7 +31,7 @@ def describe_task(task: str = "dribble") -> str:
     from dexdribbler.tasks.config import DribbleEnvCfg
     from dexdribbler.tasks.env import DribbleEnv
     from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
-    from dexdribbler.tasks.observations import layout
+    from dexdribbler.tasks.terms import layout
 
     env = (
         LocomotionEnv(locomotion_cfg(), 1, threads=1)

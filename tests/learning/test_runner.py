@@ -152,7 +152,7 @@ def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
     from dexdribbler.guidance.feedback import GuidanceCfg
     from dexdribbler.learning.checkpoint import config_dict, train_cfg_from_state
     from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
-    from dexdribbler.tasks.rewards import RewardCfg, RewardScales
+    from dexdribbler.tasks.dribbling import RewardCfg, RewardScales
 
     rewards = RewardCfg(scales=RewardScales(dribbling_robot_ball_vel=4.0))
     commands = CommandCfg(vel_range_mps=(-0.5, 0.5), resample_interval_s=5.0)

@@ -7,11 +7,13 @@ import math
 import pytest
 import torch
 
+from dexdribbler.tasks import dribbling as D
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.commands import CommandCfg, sample_commands
 from dexdribbler.tasks.gait import GaitCfg, advance_gait_index, clock_inputs, desired_contact_states, foot_indices
-from dexdribbler.tasks.observations import POLICY_TERMS, predicted_ball_positions, width
+from dexdribbler.tasks.observations import predicted_ball_positions
+from dexdribbler.tasks.terms import RewardTable, RewardTerm, StepContext, scales_config, width
 
 
 def test_trot_pairs_diagonal_feet() -> None:
@@ -37,9 +39,9 @@ def test_commands_range_and_dead_zone() -> None:
 
 
 def test_policy_observation_is_49_values() -> None:
-    assert width(POLICY_TERMS) == 49
-    assert POLICY_TERMS[0].name == "projected_gravity_b"
-    assert next(t for t in POLICY_TERMS if t.name == "joint_vel").scale == 0.05
+    assert width(D.POLICY_TERMS) == 49
+    assert D.POLICY_TERMS[0].name == "projected_gravity_b"
+    assert next(t for t in D.POLICY_TERMS if t.name == "joint_vel").scale == 0.05
 
 
 def test_predicted_ball_positions_follow_the_drag_model() -> None:
@@ -68,7 +70,7 @@ def test_task_reward_terms() -> None:
     # the body at the command: 1; at rest under a 1 m/s command: exp(-1 / 0.25)
     assert R.tracking_lin_vel(c, torch.tensor([[1.0, 0.0, 0.3]]), 0.25).item() == 1.0
     assert R.tracking_lin_vel(c, torch.zeros(1, 3), 0.25).item() == pytest.approx(math.exp(-4.0))
-    assert R.RewardScales().tracking_lin_vel == 0.0  # not in the DribbleBot set
+    assert D.RewardScales().tracking_lin_vel == 0.0  # not in the DribbleBot set
     # linear ball tracking: 1 at the command, 0 at rest, 1 - |c - v| / max(|c|, v0) between
     ball = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [-1.0, 0.0, 0.0]])
     fast = torch.tensor([[1.0, 0.0]]).expand(4, 2)
@@ -78,10 +80,10 @@ def test_task_reward_terms() -> None:
     resting = R.dribbling_ball_vel_linear(slow, torch.zeros(2, 3), 0.3)
     assert resting.tolist() == pytest.approx([1.0 - 0.1 / 0.3, 1.0])
     assert R.dribbling_ball_vel_linear(slow[1:], torch.tensor([[0.3, 0.0, 0.0]]), 0.3).item() == pytest.approx(0.0)
-    assert R.RewardScales().dribbling_ball_vel_linear == 0.0
+    assert D.RewardScales().dribbling_ball_vel_linear == 0.0
     with pytest.raises(ValueError, match=r"dribbling-ball-vel-linear needs --rewards\.combination additive"):
-        R.RewardCfg(scales=R.RewardScales(dribbling_ball_vel_linear=1.0))
-    R.RewardCfg(scales=R.RewardScales(dribbling_ball_vel_linear=1.0), combination="additive")
+        D.RewardCfg(scales=D.RewardScales(dribbling_ball_vel_linear=1.0))
+    D.RewardCfg(scales=D.RewardScales(dribbling_ball_vel_linear=1.0), combination="additive")
 
 
 def test_gait_and_penalty_terms() -> None:
@@ -103,10 +105,47 @@ def test_gait_and_penalty_terms() -> None:
 
 
 def test_combine_is_positive_times_exp_negative() -> None:
-    scales = R.RewardScales()
-    terms = {"dribbling_ball_vel": torch.tensor([1.0]), "orientation": torch.tensor([0.1])}
-    r = R.combine(terms, scales, 0.02, 0.02)
+    stacked = torch.tensor([[1.0], [0.1]])  # dribbling_ball_vel, orientation at their default scales
+    positive, negative = torch.tensor([4.0 * 0.02, 0.0]), torch.tensor([0.0, -5.0 * 0.02])
+    r = R.combine_stacked(stacked, positive, negative, 0.02)
     assert r.item() == pytest.approx(4.0 * 0.02 * math.exp(-5.0 * 0.02 * 0.1 / 0.02))
+
+
+def _never(ctx: StepContext) -> torch.Tensor:
+    raise AssertionError("a term of scale 0 was computed")
+
+
+def test_a_declared_reward_computes_only_its_terms_with_a_scale_and_weighs_them_by_dt() -> None:
+    terms = (
+        RewardTerm("speed", 2.0, lambda c: c.s[:, 0], "the first column"),
+        RewardTerm("unused", 0.0, _never),
+        RewardTerm("effort", -0.5, lambda c: c.s[:, 1]),
+        RewardTerm("watched", 0.0, lambda c: c.s[:, 2]),
+    )
+    Scales = scales_config("Scales", terms, __name__, "test scales")
+    assert [name for name, _ in Scales().items()] == ["speed", "unused", "effort", "watched"]
+    assert Scales().speed == 2.0 and Scales(effort=-1.0).effort == -1.0
+    table = RewardTable(terms, Scales(effort=-1.0), 0.1, torch.device("cpu"), always=("watched",))
+    assert table.names == ["speed", "effort", "watched"]
+    torch.testing.assert_close(table.positive_w, torch.tensor([0.2, 0.0, 0.0]))
+    torch.testing.assert_close(table.negative_w, torch.tensor([0.0, -0.1, 0.0]))
+    state = torch.tensor([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    stacked = table.stack(StepContext(env=None, s=state, feet_idx=torch.zeros(2, 4)))  # type: ignore[arg-type]
+    torch.testing.assert_close(stacked, state.T)
+    assert table.row("watched") == 2
+    with pytest.raises(KeyError, match="'unused' is not computed"):
+        table.row("unused")
+    with pytest.raises(ValueError, match="do not match the task's reward terms"):
+        RewardTable(terms[:2], Scales(), 0.1, torch.device("cpu"))
+    with pytest.raises(ValueError, match="names repeat"):
+        scales_config("Twice", terms[:1] * 2, __name__, "")
+
+
+def test_every_dribbling_term_has_a_scale_flag_and_a_documented_equation() -> None:
+    names = [t.name for t in D.REWARD_TERMS]
+    assert [name for name, _ in D.RewardScales().items()] == names
+    assert all(t.doc for t in D.REWARD_TERMS), [t.name for t in D.REWARD_TERMS if not t.doc]
+    assert dict(D.RewardScales().items())["dribbling_ball_vel"] == 4.0  # notes section 5
 
 
 def test_the_additive_combination_sums_and_clips_at_zero() -> None:
@@ -115,7 +154,7 @@ def test_the_additive_combination_sums_and_clips_at_zero() -> None:
     r = R.combine_stacked(stacked, positive, negative, 0.02, additive=True)
     torch.testing.assert_close(r, torch.tensor([0.08 - 0.01, 0.0]))  # the second: 0.08 - 0.5 < 0 -> 0
     with pytest.raises(ValueError, match=r"--rewards\.combination must be multiplicative or additive"):
-        R.RewardCfg(combination="product")  # type: ignore[arg-type]
+        D.RewardCfg(combination="product")  # type: ignore[arg-type]
 
 
 def test_terminations() -> None:

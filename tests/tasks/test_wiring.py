@@ -13,8 +13,8 @@ from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+from dexdribbler.tasks.dribbling import POLICY_TERMS, RewardCfg, RewardScales
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.observations import POLICY_TERMS
 from dexdribbler.tasks.terminations import TerminationCfg
 
 YAW = 0.7
@@ -164,13 +164,16 @@ def _ball_on_trunk(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> N
 
 @pytest.mark.parametrize("ball_contact_ends", [True, False])
 def test_the_ball_touching_the_trunk_ends_the_episode_only_under_the_released_rule(ball_contact_ends: bool) -> None:
-    env = _env(terminations=TerminationCfg(ball_contact_ends=ball_contact_ends))
+    # without the termination the contact is penalised instead (a term of scale 0 is not computed)
+    rewards = RewardCfg(scales=RewardScales(ball_body_contact=0.0 if ball_contact_ends else -1.0))
+    env = _env(terminations=TerminationCfg(ball_contact_ends=ball_contact_ends), rewards=rewards)
     env.step(torch.zeros(2, 12))
     done, log = _ends(env, _ball_on_trunk)
     assert done == ball_contact_ends
     assert env.world.ground_contact_force[0].max().item() == 0.0  # the trunk is not on the floor
+    assert ("ball_body_contact" in env.reward_table.names) != ball_contact_ends
     if not ball_contact_ends:  # the penalty term saw the contact in env 0 only
-        row = env._term_names.index("ball_body_contact")
+        row = env.reward_table.row("ball_body_contact")
         assert env.episode_sums[row, 0].item() == 1.0 and env.episode_sums[row, 1].item() == 0.0
     # a fall ends it under both rules
     done, log = _ends(env, _trunk_down)

@@ -24,7 +24,7 @@ from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
-from dexdribbler.tasks.rewards import RewardCfg, RewardScales
+from dexdribbler.tasks.dribbling import RewardCfg, RewardScales
 from dexdribbler.tasks.terminations import TerminationCfg
 from dexdribbler.utils.compile import COMPILE_DEFAULT
 

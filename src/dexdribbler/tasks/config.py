@@ -10,8 +10,8 @@ from dexdribbler.guidance.raibert import RaibertCfg
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
+from dexdribbler.tasks.dribbling import RewardCfg
 from dexdribbler.tasks.gait import GaitCfg
-from dexdribbler.tasks.rewards import RewardCfg
 from dexdribbler.tasks.terminations import TerminationCfg
 
 

@@ -18,25 +18,17 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from dexdribbler.guidance.feedback import integrate_relative_velocity, reference_velocity
-from dexdribbler.guidance.raibert import raibert_foot_targets_yaw
-from dexdribbler.guidance.shaping import shape, shaping_factor
 from dexdribbler.sim.world import World
+from dexdribbler.tasks import dribbling as D
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.commands import kickoff_yaw, sample_commands
 from dexdribbler.tasks.config import DribbleEnvCfg
-from dexdribbler.tasks.gait import advance_gait_index, clock_inputs, desired_contact_states, foot_indices
+from dexdribbler.tasks.gait import advance_gait_index, desired_contact_states, foot_indices
 from dexdribbler.tasks.history import ObservationHistory
-from dexdribbler.tasks.layout import critic_terms, estimator_terms
-from dexdribbler.tasks.observations import (
-    POLICY_TERMS,
-    ball_pos_in_body,
-    predict_with_gains,
-    prediction_gains,
-    scale_vector,
-)
+from dexdribbler.tasks.observations import ball_pos_in_body, prediction_gains
 from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, snapshot_fields, snapshot_inputs
+from dexdribbler.tasks.terms import ObsTerm, RewardTable, StepContext, concat, layout, scale_vector, without_noise
 from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
@@ -48,14 +40,17 @@ TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unsta
 class DribbleEnv(VecEnv):
     """Batched dribbling MDP on a :class:`World` (see module docstring).
 
-    A task that shares the world, actions, gait clock and observation machinery (e.g.
-    ``tasks/locomotion.py``) subclasses it and overrides the hooks: :attr:`policy_terms`,
-    :meth:`_reward_scales`, :meth:`_reward`, :meth:`_causes`, :meth:`_metrics`,
-    :meth:`_resample_commands`, :meth:`_task_observation`, :meth:`_critic`,
-    :meth:`_estimator_targets` and :meth:`observation_layout`.
+    The task itself is declared in ``tasks/dribbling.py`` (reward terms, observation groups,
+    the dynamic supervision). A task that shares the world, actions, gait clock and
+    observation machinery (e.g. ``tasks/locomotion.py``) subclasses it with its own
+    declarations (:attr:`reward_terms`, :attr:`policy_terms`, :meth:`critic_terms`,
+    :meth:`estimator_terms`, :meth:`_reward_scales`) and the hooks it changes
+    (:meth:`_reward`, :meth:`_causes`, :meth:`_metrics`, :meth:`_resample_commands`).
     """
 
-    policy_terms = POLICY_TERMS
+    reward_terms = D.REWARD_TERMS
+    """The reward terms, in row order (scales from :meth:`_reward_scales`)."""
+    policy_terms = D.POLICY_TERMS
     """The step observation's blocks, in order."""
 
     def __init__(
@@ -105,6 +100,12 @@ class DribbleEnv(VecEnv):
         self.penalty_idx = _columns(self.world.index.penalty_contact_idx, dev)
         self.termination_idx = _columns(self.world.index.termination_contact_idx, dev)
         self.obs_scale = scale_vector(self.policy_terms, "scale", dev)
+        dr_layout = self.world.dr_params.layout()
+        critic = self.critic_terms(dr_layout)
+        if critic[: len(self.policy_terms)] != without_noise(self.policy_terms):
+            raise ValueError("the critic group must start with the policy step without noise")
+        self._critic_privileged = critic[len(self.policy_terms) :]
+        self._estimator = self.estimator_terms(dr_layout)
         self.obs_noise = scale_vector(self.policy_terms, "noise", dev) * cfg.observations.noise_level
         self._obs_noise_span = 2.0 * self.obs_noise  # uniform noise in [-n, n] = u 2n - n
         self.step_obs_dim = self.obs_scale.numel()
@@ -120,34 +121,44 @@ class DribbleEnv(VecEnv):
         self.last_last_target = self.last_target.clone()
         self.last_joint_vel = z(n, nj)
         lag = cfg.observations.vision_lag_steps
-        self.ball_history_b = z(n, lag + 1, 6)  # lag 0 .. lag: ball position and velocity, body frame
+        self.ball_history_b = z(n, lag + 1, 6)
+        """(N, lag + 1, 6) the ball's position and velocity (body frame) of the last lag + 1 steps, newest first."""
         self.ball_observed_b = z(n, 3)
+        """(N, 3) the ball position the policy sees: the lagged one of the last camera frame, z = 0."""
         self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
         self.command_scale = 1.0
         """Factor on the command ranges of new commands (a command curriculum sets it; 1: the full ranges)."""
         self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
-        # every reward term in the order of RewardScales (the rows of the stacked terms)
-        scales = self._reward_scales()
-        self._term_names = [name for name, _ in scales.items()]
-        self._tracking_term = self._term_names.index(self.tracking_term)
-        positive_w, negative_w = R.scale_vectors(self._term_names, scales, self.dt_s)
-        self._term_weights = (positive_w.to(dev), negative_w.to(dev))
-        self.episode_sums = z(len(self._term_names) + 2, n)  # term-major: every term, unshaped, shaped
+        self.reward_table = RewardTable(
+            self.reward_terms, self._reward_scales(), self.dt_s, dev, always=(self.tracking_term,)
+        )
+        """The computed reward terms (scale not 0) and their weights."""
+        self._tracking_row = self.reward_table.row(self.tracking_term)
+        self.episode_sums = z(len(self.reward_table.names) + 2, n)  # term-major: computed terms, unshaped, shaped
         self.extras: dict[str, object] = {}
         self._latest: dict[str, torch.Tensor] = {}
         self._dr_cache_version = -1
         self._dr_cache = torch.zeros(0)
-        self._prediction_gains = torch.zeros(0)  # (N, 2) of the drag in the DR cache
+        self.prediction_gains = torch.zeros(0)
+        """(N, 2) the ball prediction gains of each env's drag (``observations.prediction_gains``)."""
         self._after_physics_math = MaybeCompiled(self._after_physics, compile_math, "DribbleEnv._after_physics")
         self.reset_all()
 
     tracking_term = "dribbling_ball_vel"
     """The reward term that measures the task (logged as ``Metrics/tracking_per_s``)."""
 
-    def _reward_scales(self) -> R.RewardScales:
-        """The reward terms and their scales (the rows of the stacked terms, in field order)."""
+    def _reward_scales(self) -> D.RewardScales:  # type: ignore[valid-type]
+        """The scale of each of :attr:`reward_terms`."""
         return self.cfg.rewards.scales
+
+    def critic_terms(self, dr_layout: list[tuple[str, int]]) -> tuple[ObsTerm, ...]:
+        """The critic group's blocks: the policy step without noise, then the privileged state."""
+        return D.critic_terms(self.policy_terms, self.cfg.observations.vision_lag_steps + 1, dr_layout)
+
+    def estimator_terms(self, dr_layout: list[tuple[str, int]]) -> tuple[ObsTerm, ...]:
+        """The estimator's regression targets."""
+        return D.estimator_terms(self.cfg.observations.estimator_targets, dr_layout)
 
     # ------------------------------------------------------------------ setup helpers
     def _foot_signs(self) -> torch.Tensor:
@@ -275,7 +286,7 @@ class DribbleEnv(VecEnv):
         resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
         return {
             # the task reward over every env step (per s), and what a ball at rest would earn
-            "Metrics/ball_vel_tracking_per_s": stacked[self._tracking_term].mean() / self.dt_s,
+            "Metrics/ball_vel_tracking_per_s": stacked[self._tracking_row].mean() / self.dt_s,
             "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
             "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
             "Metrics/shaping_factor": guidance["factor"].mean(),
@@ -310,92 +321,17 @@ class DribbleEnv(VecEnv):
     def _reward(
         self, s: Snapshot, actions: torch.Tensor, target: torch.Tensor, feet_idx: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
-        cfg, rc = self.cfg, self.cfg.rewards
-        desired = desired_contact_states(feet_idx, cfg.gait.kappa)
-        terms = {
-            "tracking_contacts_shaped_force": R.tracking_contacts_shaped_force(
-                s.foot_force, desired, rc.contact_force_sigma
-            ),
-            "tracking_contacts_shaped_vel": R.tracking_contacts_shaped_vel(s.foot_speed, desired, rc.contact_vel_sigma),
-            "dribbling_robot_ball_vel": R.dribbling_robot_ball_vel(
-                s.ball_pos_b, s.reference_pos_b, s.reference_vel_b, self.command_w
-            ),
-            "dribbling_robot_ball_pos": R.dribbling_robot_ball_pos(s.ball_pos_b, s.reference_pos_b),
-            "dribbling_ball_vel": R.dribbling_ball_vel(self.command_w, s.ball_vel_w, rc.ball_vel_sigma),
-            "dribbling_robot_ball_yaw": R.dribbling_robot_ball_yaw(s.ball_pos_w, s.base_pos_w, self.command_w, s.yaw),
-            "dribbling_ball_vel_norm": R.dribbling_ball_vel_norm(self.command_w, s.ball_vel_w),
-            "dribbling_ball_vel_angle": R.dribbling_ball_vel_angle(self.command_w, s.ball_vel_w),
-            "collision": R.collision(s.body_contact_force[:, self.penalty_idx], rc.collision_threshold_n),
-            "ball_body_contact": R.ball_body_contact(
-                s.body_contact_force[:, self.termination_idx], s.ground_contact_force, cfg.terminations.contact_force_n
-            ),
-            "orientation": R.orientation(s.projected_gravity_b),
-            "lin_vel_z": R.lin_vel_z(s.base_lin_vel_b),
-            "torques": R.torques(s.joint_torque),
-            "dof_pos": R.dof_pos(s.joint_pos, self.default_joint_pos),
-            "dof_acc": R.dof_acc(s.joint_vel, self.last_joint_vel, self.dt_s),
-            "dof_vel": R.dof_vel(s.joint_vel),
-            "action_rate": R.action_rate(actions, self.last_action),
-            "action_smoothness_1": R.action_smoothness_1(target, self.last_target, self.last_action),
-            "action_smoothness_2": R.action_smoothness_2(
-                target, self.last_target, self.last_last_target, self.last_action
-            ),
-            "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
-            "tracking_lin_vel": R.tracking_lin_vel(self.command_w, s.base_lin_vel_w, rc.body_vel_sigma),
-            "dribbling_ball_vel_linear": R.dribbling_ball_vel_linear(
-                self.command_w, s.ball_vel_w, rc.linear_min_speed_mps
-            ),
-        }
-        if set(terms) != set(self._term_names):
-            raise RuntimeError(f"reward terms {sorted(terms)} differ from RewardScales {sorted(self._term_names)}")
-        stacked = torch.stack([terms[name] for name in self._term_names])  # (T, N)
-        reward = R.combine_stacked(stacked, *self._term_weights, rc.negative_sigma, rc.combination == "additive")
-        # dynamic supervision (training only; never an observation)
-        self.integral_w.copy_(
-            integrate_relative_velocity(self.integral_w, s.ball_vel_w[:, :2], s.base_lin_vel_w[:, :2], self.dt_s)
-        )
-        v_ref_w = reference_velocity(
-            cfg.guidance,
-            s.ball_pos_w[:, :2],
-            s.ball_vel_w[:, :2],
-            s.base_pos_w[:, :2],
-            s.base_lin_vel_w[:, :2],
-            self.integral_w,
-            self.command_w,
-        )
-        targets_yaw = raibert_foot_targets_yaw(
-            rotate_yaw_inverse(s.yaw, v_ref_w),
-            s.base_ang_vel_b[:, 2],
-            feet_idx,
-            self.foot_signs,
-            cfg.gait.frequency_hz,
-            cfg.gait.duration,
-            cfg.raibert,
-        )
-        vel_error = planar_norm(s.base_lin_vel_w[:, :2] - v_ref_w)
-        shaped, foot_error = shape(
-            cfg.shaping,
-            reward,
-            s.foot_xy_yaw,
-            targets_yaw,
-            s.foot_pos_w,
-            s.ball_pos_w,
-            cfg.world.ball.radius_m,
-            vel_error,
-            self.dt_s,
-        )
-        # what the viewer draws; the world-frame foot targets are formed only when asked for (the
-        # base pose is copied: resets later in the step overwrite the snapshot's rows in place)
-        base = {"base_pos_w": s.base_pos_w[:, :2].clone(), "yaw": s.yaw.clone()}
-        self._latest = {"v_ref_w": v_ref_w, "targets_yaw": targets_yaw, **base}
-        guidance = {
-            "terms": stacked,
-            "unshaped": reward,
-            "vel_error": vel_error,
-            "foot_error": foot_error,
-            "factor": shaping_factor(foot_error, self.dt_s, cfg.shaping),
-        }
-        return shaped, stacked, guidance
+        """(shaped reward, stacked terms (T, N), guidance figures incl. ``unshaped``) of this step:
+        the declared terms combined (``tasks/dribbling.py``), then the dynamic supervision."""
+        rc = self.cfg.rewards
+        desired = desired_contact_states(feet_idx, self.cfg.gait.kappa)
+        table = self.reward_table
+        stacked = table.stack(StepContext(self, s, feet_idx, actions, target, desired))  # (T, N)
+        reward = R.combine_stacked(stacked, table.positive_w, table.negative_w, rc.negative_sigma,
+                                   rc.combination == "additive")  # fmt: skip
+        shaped, guidance, self._latest = D.supervise(self, s, reward, feet_idx)
+        self.integral_w.copy_(guidance.pop("integral_w"))
+        return shaped, stacked, {**guidance, "unshaped": reward}
 
     # ------------------------------------------------------------------ observations
     def _push_ball_history(self, s: Snapshot, arrived: torch.Tensor) -> None:
@@ -407,16 +343,10 @@ class DribbleEnv(VecEnv):
         self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
 
     def _step_observation(self, s: Kinematics, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
-        """The 49-value step observation (unscaled order of POLICY_TERMS), scaled; ``feet_idx``:
-        the feet's gait indices of this step when the caller has them."""
-        clock = clock_inputs(foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx)
-        proprioceptive = [s.projected_gravity_b, s.joint_pos - self.default_joint_pos, s.joint_vel, self.last_action,
-                          clock, s.yaw[:, None]]  # fmt: skip
-        return torch.cat([*proprioceptive, *self._task_observation(s)], dim=-1) * self.obs_scale
-
-    def _task_observation(self, s: Kinematics) -> list[torch.Tensor]:
-        """The step observation's blocks after the shared proprioceptive ones (slots 44 on)."""
-        return [self.ball_observed_b, rotate_yaw_inverse(s.yaw, self.command_w)]
+        """The step observation (:attr:`policy_terms`), scaled; ``feet_idx``: the feet's gait
+        indices of this step when the caller has them."""
+        feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
+        return concat(self.policy_terms, StepContext(self, s, feet_idx)) * self.obs_scale
 
     def observe_command(self) -> None:
         """Write the current command into the newest step of the policy history (an experiment
@@ -433,35 +363,14 @@ class DribbleEnv(VecEnv):
         dr = self.world.randomizer
         if self._dr_cache_version < 0:
             self._dr_cache = torch.from_numpy(dr.privileged_f32).to(self.device)
-            self._prediction_gains = prediction_gains(self._dr_cache[:, -1], self.dt_s)
+            self.prediction_gains = prediction_gains(self._dr_cache[:, -1], self.dt_s)
         elif self._dr_cache_version != dr.version:
             rows = torch.from_numpy(np.flatnonzero(dr.row_version > self._dr_cache_version)).to(self.device)
             if self.device.type != "cpu":
                 self._dr_cache[rows] = torch.from_numpy(dr.privileged_f32[rows.cpu().numpy()]).to(self.device)
-            self._prediction_gains[rows] = prediction_gains(self._dr_cache[rows, -1], self.dt_s)
+            self.prediction_gains[rows] = prediction_gains(self._dr_cache[rows, -1], self.dt_s)
         self._dr_cache_version = dr.version
         return self._dr_cache
-
-    def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
-        """The current step observation and the privileged state, in one concatenation."""
-        return torch.cat(
-            [
-                clean,
-                s.base_lin_vel_b,
-                s.base_ang_vel_b,
-                s.base_height[:, None],
-                self.ball_history_b.reshape(self.num_envs, -1),
-                params,
-            ],
-            dim=-1,
-        )
-
-    def _estimator_targets(self, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
-        body = [s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], s.ball_pos_b, s.ball_vel_b]
-        if self.cfg.observations.estimator_targets == "reduced":
-            return torch.cat(body, dim=-1)
-        predicted = predict_with_gains(s.ball_pos_b, s.ball_vel_b, self._prediction_gains)  # gains of params' drag
-        return torch.cat([params, *body, predicted], dim=-1)
 
     def _observations(
         self,
@@ -495,10 +404,11 @@ class DribbleEnv(VecEnv):
         """(noisy step observation, critic, estimator targets), clipped; ``uniform``: U[0, 1) per
         value of the step observation, the noise in [-n, n]: clean + (2 u - 1) n = (clean - n) + u 2n."""
         clip = self.cfg.observations.clip
-        clean = self._step_observation(s, feet_idx)
+        ctx = StepContext(self, s, feet_idx, params=params)
+        clean = concat(self.policy_terms, ctx) * self.obs_scale
         noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
-        critic = self._critic(clean, s, params).clamp_(-clip, clip)
-        return noisy, critic, self._estimator_targets(s, params)
+        critic = torch.cat([clean, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)
+        return noisy, critic, concat(self._estimator, ctx)
 
     # ------------------------------------------------------------------ resets
     def _start_episodes(self, ids: torch.Tensor) -> None:
@@ -545,7 +455,7 @@ class DribbleEnv(VecEnv):
 
     def _episode_log(self, ids: torch.Tensor, causes: dict[str, torch.Tensor]) -> dict[str, float]:
         seconds = (self.episode_length_buf[ids].float() * self.dt_s).clamp_min(self.dt_s)
-        names = [*self._term_names, "unshaped_reward", "total_reward"]
+        names = [*self.reward_table.names, "unshaped_reward", "total_reward"]
         means = (self.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())
@@ -573,13 +483,12 @@ class DribbleEnv(VecEnv):
 
     # ------------------------------------------------------------------ introspection
     def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
-        """Named slices of every observation group (one step of ``policy``)."""
-        from dexdribbler.tasks.observations import layout
-
+        """Named slices of every observation group (one step of ``policy``), from the declarations."""
+        critic = (*self.policy_terms, *self._critic_privileged)
         return {
             "policy_step": [(n, sl) for n, sl, _ in layout(self.policy_terms)],
-            "critic": [(n, sl) for n, sl, _ in layout(critic_terms(self))],
-            "estimator": [(n, sl) for n, sl, _ in layout(estimator_terms(self))],
+            "critic": [(n, sl) for n, sl, _ in layout(critic)],
+            "estimator": [(n, sl) for n, sl, _ in layout(self._estimator)],
         }
 
     @property

@@ -26,24 +26,25 @@ history step, and its ball command (slots 47-48) from the weights of the body co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import torch
 
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.config import DribbleEnvCfg
+from dexdribbler.tasks.dribbling import dr_terms
 from dexdribbler.tasks.env import DribbleEnv, Tensors
 from dexdribbler.tasks.gait import desired_contact_states
-from dexdribbler.tasks.layout import body_terms, dr_terms
-from dexdribbler.tasks.observations import POLICY_TERMS, ObsTerm, layout
-from dexdribbler.tasks.state import Kinematics, Snapshot
+from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms
+from dexdribbler.tasks.state import Snapshot
+from dexdribbler.tasks.terms import ObsTerm, StepContext, reward_term, scales_config, without_noise
 from dexdribbler.utils.vectors import planar_norm
 
-PROPRIOCEPTIVE_TERMS = POLICY_TERMS[:6]
-"""The 44 leading slots both tasks share."""
-
-LOCOMOTION_TERMS = (*PROPRIOCEPTIVE_TERMS, ObsTerm("velocity_command_yaw", 3, 1.0, 0.0, "m/s, m/s, rad/s"))
+LOCOMOTION_TERMS = (
+    *PROPRIOCEPTIVE_TERMS,
+    ObsTerm("velocity_command_yaw", 3, 1.0, 0.0, "m/s, m/s, rad/s", get=lambda c: c.env.velocity_command),
+)
 """The 47-value locomotion step observation."""
 
 
@@ -76,26 +77,76 @@ class VelocityCommandCfg:
             raise ValueError(f"--commands.resample-interval-s must be > 0, got {self.resample_interval_s}")
 
 
-@dataclass(frozen=True)
-class LocomotionScales:
-    """Scale of every term (each multiplied by dt); legged_gym's flat values unless noted."""
+def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-|c_xy - v_xy|^2 / sigma), both in the yaw frame."""
+    return torch.exp(-(command_yaw[:, :2] - lin_vel_yaw[:, :2]).square().sum(dim=-1) / sigma)
 
-    tracking_lin_vel: float = 1.5
-    tracking_ang_vel: float = 0.75
-    tracking_contacts_shaped_force: float = 0.5
-    """Walk-these-ways' gait-clock terms (there 4 in a multiplicative combination)."""
-    tracking_contacts_shaped_vel: float = 0.5
-    lin_vel_z: float = -2.0
-    ang_vel_xy: float = -0.05
-    orientation: float = -1.0
-    torques: float = -1e-4
-    dof_acc: float = -2.5e-7
-    action_rate: float = -0.01
-    collision: float = -1.0
-    dof_pos_limits: float = -10.0
 
-    def items(self) -> list[tuple[str, float]]:
-        return [(f.name, getattr(self, f.name)) for f in fields(self)]
+def tracking_ang_vel(yaw_rate_command: torch.Tensor, yaw_rate: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-(c_w - w_z)^2 / sigma)."""
+    return torch.exp(-(yaw_rate_command - yaw_rate).square() / sigma)
+
+
+def ang_vel_xy(base_ang_vel_b: torch.Tensor) -> torch.Tensor:
+    """|w_xy|^2 (body frame)."""
+    return base_ang_vel_b[:, :2].square().sum(dim=-1)
+
+
+def yaw_frame_velocity(base_lin_vel_w: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """(N, 2) planar base velocity in the yaw frame: R_z(-yaw) v_xy."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    vx, vy = base_lin_vel_w[:, 0], base_lin_vel_w[:, 1]
+    return torch.stack([c * vx + s * vy, -s * vx + c * vy], dim=-1)
+
+
+def _rc(c: StepContext) -> LocomotionRewardCfg:
+    return c.env.cfg.locomotion_rewards
+
+
+REWARD_TERMS = (
+    reward_term(
+        1.5,
+        tracking_lin_vel_yaw,
+        name="tracking_lin_vel",
+        bind=lambda c: tracking_lin_vel_yaw(
+            c.env.velocity_command, yaw_frame_velocity(c.s.base_lin_vel_w, c.s.yaw), _rc(c).tracking_sigma
+        ),
+    ),
+    reward_term(
+        0.75,
+        tracking_ang_vel,
+        lambda c: tracking_ang_vel(c.env.velocity_command[:, 2], c.s.base_ang_vel_b[:, 2], _rc(c).tracking_sigma),
+    ),
+    # walk-these-ways' gait-clock terms (there 4 in a multiplicative combination)
+    reward_term(
+        0.5,
+        R.tracking_contacts_shaped_force,
+        lambda c: R.tracking_contacts_shaped_force(c.s.foot_force, c.desired_contact, _rc(c).contact_force_sigma),
+    ),
+    reward_term(
+        0.5,
+        R.tracking_contacts_shaped_vel,
+        lambda c: R.tracking_contacts_shaped_vel(c.s.foot_speed, c.desired_contact, _rc(c).contact_vel_sigma),
+    ),
+    reward_term(-2.0, R.lin_vel_z, lambda c: R.lin_vel_z(c.s.base_lin_vel_b)),
+    reward_term(-0.05, ang_vel_xy, lambda c: ang_vel_xy(c.s.base_ang_vel_b)),
+    reward_term(-1.0, R.orientation, lambda c: R.orientation(c.s.projected_gravity_b)),
+    reward_term(-1e-4, R.torques, lambda c: R.torques(c.s.joint_torque)),
+    reward_term(-2.5e-7, R.dof_acc, lambda c: R.dof_acc(c.s.joint_vel, c.env.last_joint_vel, c.env.dt_s)),
+    reward_term(-0.01, R.action_rate, lambda c: R.action_rate(c.actions, c.env.last_action)),
+    reward_term(
+        -1.0,
+        R.collision,
+        lambda c: R.collision(c.s.body_contact_force[:, c.env.penalty_idx], _rc(c).collision_threshold_n),
+    ),
+    reward_term(-10.0, R.dof_pos_limits, lambda c: R.dof_pos_limits(c.s.joint_pos, c.env.soft_low, c.env.soft_high)),
+)
+"""The locomotion reward terms with their default scales (legged_gym's flat values unless noted)."""
+
+LocomotionScales = scales_config(
+    "LocomotionScales", REWARD_TERMS, __name__, "Scale of every locomotion reward term (each multiplied by dt)."
+)
+"""One float per term of :data:`REWARD_TERMS` (``--rewards.scales.<name>``), generated from it."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +163,7 @@ class LocomotionRewardCfg:
         only_positive: clip the total reward at 0 from below.
     """
 
-    scales: LocomotionScales = LocomotionScales()
+    scales: LocomotionScales = field(default_factory=LocomotionScales)  # type: ignore[valid-type]
     tracking_sigma: float = 0.25
     contact_force_sigma: float = 100.0
     contact_vel_sigma: float = 10.0
@@ -142,28 +193,6 @@ class LocomotionEnvCfg(DribbleEnvCfg):
     ball_parking_distance_m: float = 30.0
 
 
-def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
-    """exp(-|c_xy - v_xy|^2 / sigma), both in the yaw frame."""
-    return torch.exp(-(command_yaw[:, :2] - lin_vel_yaw[:, :2]).square().sum(dim=-1) / sigma)
-
-
-def tracking_ang_vel(yaw_rate_command: torch.Tensor, yaw_rate: torch.Tensor, sigma: float) -> torch.Tensor:
-    """exp(-(c_w - w_z)^2 / sigma)."""
-    return torch.exp(-(yaw_rate_command - yaw_rate).square() / sigma)
-
-
-def ang_vel_xy(base_ang_vel_b: torch.Tensor) -> torch.Tensor:
-    """|w_xy|^2 (body frame)."""
-    return base_ang_vel_b[:, :2].square().sum(dim=-1)
-
-
-def yaw_frame_velocity(base_lin_vel_w: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
-    """(N, 2) planar base velocity in the yaw frame: R_z(-yaw) v_xy."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    vx, vy = base_lin_vel_w[:, 0], base_lin_vel_w[:, 1]
-    return torch.stack([c * vx + s * vy, -s * vx + c * vy], dim=-1)
-
-
 def sample_velocity_commands(
     n: int, cfg: VelocityCommandCfg, generator: torch.Generator, scale: float = 1.0
 ) -> torch.Tensor:
@@ -182,6 +211,7 @@ class LocomotionEnv(DribbleEnv):
     """Velocity-tracking locomotion on the dribbling env's machinery (see module docstring)."""
 
     cfg: LocomotionEnvCfg
+    reward_terms = REWARD_TERMS
     policy_terms = LOCOMOTION_TERMS
     tracking_term = "tracking_lin_vel"
 
@@ -209,28 +239,12 @@ class LocomotionEnv(DribbleEnv):
     def _reward(
         self, s: Snapshot, actions: torch.Tensor, target: torch.Tensor, feet_idx: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, Tensors]:
-        rc, c = self.cfg.locomotion_rewards, self.velocity_command
+        """r = sum of the declared terms times scale x dt (additive; clipped at 0 with ``only_positive``)."""
+        table = self.reward_table
         desired = desired_contact_states(feet_idx, self.cfg.gait.kappa)
-        terms = {
-            "tracking_lin_vel": tracking_lin_vel_yaw(c, yaw_frame_velocity(s.base_lin_vel_w, s.yaw), rc.tracking_sigma),
-            "tracking_ang_vel": tracking_ang_vel(c[:, 2], s.base_ang_vel_b[:, 2], rc.tracking_sigma),
-            "tracking_contacts_shaped_force": R.tracking_contacts_shaped_force(
-                s.foot_force, desired, rc.contact_force_sigma
-            ),
-            "tracking_contacts_shaped_vel": R.tracking_contacts_shaped_vel(s.foot_speed, desired, rc.contact_vel_sigma),
-            "lin_vel_z": R.lin_vel_z(s.base_lin_vel_b),
-            "ang_vel_xy": ang_vel_xy(s.base_ang_vel_b),
-            "orientation": R.orientation(s.projected_gravity_b),
-            "torques": R.torques(s.joint_torque),
-            "dof_acc": R.dof_acc(s.joint_vel, self.last_joint_vel, self.dt_s),
-            "action_rate": R.action_rate(actions, self.last_action),
-            "collision": R.collision(s.body_contact_force[:, self.penalty_idx], rc.collision_threshold_n),
-            "dof_pos_limits": R.dof_pos_limits(s.joint_pos, self.soft_low, self.soft_high),
-        }
-        stacked = torch.stack([terms[name] for name in self._term_names])  # (T, N)
-        positive_w, negative_w = self._term_weights
-        reward = ((positive_w + negative_w)[:, None] * stacked).sum(dim=0)
-        if rc.only_positive:
+        stacked = table.stack(StepContext(self, s, feet_idx, actions, target, desired))  # (T, N)
+        reward = ((table.positive_w + table.negative_w)[:, None] * stacked).sum(dim=0)
+        if self.cfg.locomotion_rewards.only_positive:
             reward = reward.clamp_min(0.0)
         return reward, stacked, {"unshaped": reward}
 
@@ -244,7 +258,7 @@ class LocomotionEnv(DribbleEnv):
     def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
         error = planar_norm(self.velocity_command[:, :2] - yaw_frame_velocity(s.base_lin_vel_w, s.yaw))
         return {
-            "Metrics/lin_vel_tracking_per_s": stacked[self._tracking_term].mean() / self.dt_s,
+            "Metrics/lin_vel_tracking_per_s": stacked[self._tracking_row].mean() / self.dt_s,
             "Metrics/lin_vel_error_mps": error.mean(),
             "Metrics/yaw_rate_error_radps": (self.velocity_command[:, 2] - s.base_ang_vel_b[:, 2]).abs().mean(),
         }
@@ -252,22 +266,11 @@ class LocomotionEnv(DribbleEnv):
     def _step_log(self, s: Snapshot) -> Tensors:
         return {}
 
-    def _task_observation(self, s: Kinematics) -> list[torch.Tensor]:
-        return [self.velocity_command]
+    def critic_terms(self, dr_layout: list[tuple[str, int]]) -> tuple[ObsTerm, ...]:
+        return without_noise(self.policy_terms) + body_terms() + dr_terms(dr_layout)
 
-    def _critic(self, clean: torch.Tensor, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
-        return torch.cat([clean, s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None], params], dim=-1)
-
-    def _estimator_targets(self, s: Kinematics, params: torch.Tensor) -> torch.Tensor:
-        return torch.cat([s.base_lin_vel_b, s.base_ang_vel_b, s.base_height[:, None]], dim=-1)
-
-    def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
-        critic = tuple(ObsTerm(t.name, t.width, t.scale, 0.0, t.unit) for t in self.policy_terms)
-        return {
-            "policy_step": [(n, sl) for n, sl, _ in layout(self.policy_terms)],
-            "critic": [(n, sl) for n, sl, _ in layout(critic + body_terms() + dr_terms(self))],
-            "estimator": [(n, sl) for n, sl, _ in layout(body_terms())],
-        }
+    def estimator_terms(self, dr_layout: list[tuple[str, int]]) -> tuple[ObsTerm, ...]:
+        return body_terms()
 
 
 def locomotion_cfg(terrain: str = "flat", base: LocomotionEnvCfg | None = None) -> LocomotionEnvCfg:

@@ -1,71 +1,43 @@
-"""Observation terms and the layouts of the three observation groups.
+"""Observation terms every task shares, and the ball-state helpers of the observations.
 
-Per-step policy observation (released code, 49 values, paper Sec. "State Definition"):
-projected gravity 3, joint position - default 12, joint velocity x 0.05 12, last action 12,
-gait clock 4, body yaw 1, ball position in the body frame 3 (z = 0), the ball-velocity
-command 2 in the yaw frame (the released code fed it in the world frame; with the yaw
-observed the two carry the same information, and in the yaw frame it takes the columns of
-the locomotion policy's body-velocity command, ``learning/transfer.py``). The policy
-sees the last 25 of them (1225 values). ``critic`` adds the privileged state; ``estimator``
-holds the estimator's regression targets. Every block is named, so that the layout can be
-printed (``dexdribbler describe``) and exported with a policy.
+Per-step policy observation (released code, paper Sec. "State Definition"): projected gravity
+3, joint position - default 12, joint velocity x 0.05 12, last action 12, gait clock 4, body
+yaw 1 (:data:`PROPRIOCEPTIVE_TERMS`), then the task's own blocks (dribbling: the ball position
+in the body frame 3 (z = 0) and the ball-velocity command 2 in the yaw frame,
+``tasks/dribbling.py``; the released code fed the command in the world frame: with the yaw
+observed the two carry the same information, and in the yaw frame it takes the columns of the
+locomotion policy's body-velocity command, ``learning/transfer.py``). The policy sees the last
+25 of them. ``critic`` adds the privileged state; ``estimator`` holds the estimator's
+regression targets. Every block is named, so that the layout can be printed (``dexdribbler
+describe``) and exported with a policy.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 
+from dexdribbler.tasks.gait import clock_inputs
+from dexdribbler.tasks.terms import ObsTerm
 
-@dataclass(frozen=True)
-class ObsTerm:
-    """One named block of an observation vector.
-
-    Attributes:
-        name: block name.
-        width: number of values.
-        scale: factor applied to the raw quantity.
-        noise: half-width of the uniform noise added after scaling (policy group only).
-        unit: unit of the raw quantity.
-    """
-
-    name: str
-    width: int
-    scale: float = 1.0
-    noise: float = 0.0
-    unit: str = "-"
-
-
-POLICY_TERMS = (
-    ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1"),
-    ObsTerm("joint_pos_rel", 12, 1.0, 0.01, "rad"),
-    ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s"),
-    ObsTerm("last_action", 12, 1.0, 0.0, "-"),
-    ObsTerm("gait_clock", 4, 1.0, 0.0, "-"),
-    ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad"),
-    ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m"),
-    ObsTerm("command_yaw", 2, 1.0, 0.0, "m/s"),
+PROPRIOCEPTIVE_TERMS = (
+    ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),
+    ObsTerm("joint_pos_rel", 12, 1.0, 0.01, "rad", get=lambda c: c.s.joint_pos - c.env.default_joint_pos),
+    ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s", get=lambda c: c.s.joint_vel),
+    ObsTerm("last_action", 12, 1.0, 0.0, "-", get=lambda c: c.env.last_action),
+    ObsTerm("gait_clock", 4, 1.0, 0.0, "-", get=lambda c: clock_inputs(c.feet_idx)),
+    ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad", get=lambda c: c.s.yaw[:, None]),
 )
-"""The 49-value step observation, in order (released code, notes section 3)."""
+"""The 44 leading values of every task's step observation (released code, notes section 3):
+what a policy knows of its own body."""
 
 
-def layout(terms: tuple[ObsTerm, ...]) -> list[tuple[str, slice, ObsTerm]]:
-    """(name, slice, term) for each block."""
-    out, start = [], 0
-    for term in terms:
-        out.append((term.name, slice(start, start + term.width), term))
-        start += term.width
-    return out
-
-
-def width(terms: tuple[ObsTerm, ...]) -> int:
-    return sum(t.width for t in terms)
-
-
-def scale_vector(terms: tuple[ObsTerm, ...], attr: str, device: torch.device | None = None) -> torch.Tensor:
-    """A (width,) tensor with each block's ``scale`` or ``noise`` repeated over its values."""
-    return torch.cat([torch.full((t.width,), float(getattr(t, attr))) for t in terms]).to(device)
+def body_terms() -> tuple[ObsTerm, ...]:
+    """The body state the critic and the estimator see: velocities (body frame) and height."""
+    return (
+        ObsTerm("base_lin_vel_b", 3, unit="m/s", get=lambda c: c.s.base_lin_vel_b),
+        ObsTerm("base_ang_vel_b", 3, unit="rad/s", get=lambda c: c.s.base_ang_vel_b),
+        ObsTerm("base_height", 1, unit="m", get=lambda c: c.s.base_height[:, None]),
+    )
 
 
 def ball_pos_in_body(ball_rel_b: torch.Tensor) -> torch.Tensor:

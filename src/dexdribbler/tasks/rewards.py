@@ -1,107 +1,20 @@
 """Reward terms (the DribbleBot set, Ji et al. 2023; kept by the paper, Sec. "Reward
-Design") and their combination.
+Design"; and a few more) and their combination.
 
-Each term is a small pure function over batched tensors returning (N,). The env multiplies
-each by its scale and the control period dt and combines them as the released code did:
-
-    r = r_pos * exp(r_neg / 0.02),   r_pos = sum of terms with scale > 0,
-                                     r_neg = sum of terms with scale < 0.
+Each term is a small pure function over batched tensors returning (N,), tested without an
+env. A task declares which it uses, with their scales (``tasks/dribbling.py``,
+``tasks/locomotion.py``); the env multiplies each by its scale and the control period dt and
+combines them (:func:`combine_stacked`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
-from typing import Literal
 
 import torch
 
 from dexdribbler.utils.rotations import wrap_to_pi
 from dexdribbler.utils.vectors import planar_norm
-
-
-@dataclass(frozen=True)
-class RewardScales:
-    """Scale of every term (notes section 5; every scale is multiplied by dt)."""
-
-    tracking_contacts_shaped_force: float = 4.0
-    tracking_contacts_shaped_vel: float = 4.0
-    dribbling_robot_ball_vel: float = 0.5
-    dribbling_robot_ball_pos: float = 4.0
-    dribbling_ball_vel: float = 4.0
-    dribbling_robot_ball_yaw: float = 4.0
-    dribbling_ball_vel_norm: float = 4.0
-    dribbling_ball_vel_angle: float = 4.0
-    collision: float = -5.0
-    orientation: float = -5.0
-    lin_vel_z: float = -0.02
-    torques: float = -1e-4
-    dof_pos: float = -0.05
-    dof_acc: float = -2.5e-7
-    dof_vel: float = -1e-4
-    action_rate: float = -0.01
-    action_smoothness_1: float = -0.1
-    action_smoothness_2: float = -0.1
-    dof_pos_limits: float = -10.0
-    ball_body_contact: float = 0.0
-    """Not in the DribbleBot set (0 in every preset): the penalty that replaces the ball
-    terminations when ``terminations.ball_contact_ends`` is off, see :func:`ball_body_contact`."""
-    tracking_lin_vel: float = 0.0
-    """Not in the DribbleBot set (0 in every preset): a locomotion aid for short budgets, see
-    :func:`tracking_lin_vel`."""
-    dribbling_ball_vel_linear: float = 0.0
-    """Not in the DribbleBot set (0 in every preset): the ball-velocity error on a linear scale
-    that a resting ball scores 0 on, see :func:`dribbling_ball_vel_linear`."""
-
-    def items(self) -> list[tuple[str, float]]:
-        return [(f.name, getattr(self, f.name)) for f in fields(self)]
-
-
-@dataclass(frozen=True)
-class RewardCfg:
-    """Reward settings.
-
-    Attributes:
-        scales: per-term scales.
-        contact_force_sigma: sigma of tracking_contacts_shaped_force (N^2).
-        contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
-        ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
-        body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
-        linear_min_speed_mps: v0 of dribbling_ball_vel_linear (1 - |c - v_ball| / max(|c|, v0)).
-        negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
-        combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
-            ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
-            robot standing beside the ball then no longer earns more by moving less).
-        collision_threshold_n: contact force above which a penalised body counts.
-        soft_joint_limit: fraction of each joint range inside which dof_pos_limits is 0.
-    """
-
-    scales: RewardScales = RewardScales()
-    contact_force_sigma: float = 100.0
-    contact_vel_sigma: float = 10.0
-    ball_vel_sigma: float = 0.25
-    body_vel_sigma: float = 0.25
-    linear_min_speed_mps: float = 0.3
-    negative_sigma: float = 0.02
-    combination: Literal["multiplicative", "additive"] = "multiplicative"
-    collision_threshold_n: float = 0.1
-    soft_joint_limit: float = 0.9
-
-    def __post_init__(self) -> None:
-        positive = ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma")
-        for name in (*positive, "linear_min_speed_mps"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
-        if self.scales.dribbling_ball_vel_linear > 0 and self.combination != "additive":
-            raise ValueError(
-                "--rewards.scales.dribbling-ball-vel-linear needs --rewards.combination additive: the term is "
-                "negative without bound for a ball moving the wrong way, and in r_pos exp(r_neg / sigma) a negative "
-                "r_pos turns the penalties into rewards"
-            )
-        if self.combination not in ("multiplicative", "additive"):
-            raise ValueError(f"--rewards.combination must be multiplicative or additive, got {self.combination!r}")
-        if not 0 < self.soft_joint_limit <= 1:
-            raise ValueError(f"--rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
 
 
 def tracking_contacts_shaped_force(
@@ -202,26 +115,32 @@ def orientation(projected_gravity_b: torch.Tensor) -> torch.Tensor:
 
 
 def lin_vel_z(base_lin_vel_b: torch.Tensor) -> torch.Tensor:
+    """v_z^2 (body frame): no bouncing."""
     return base_lin_vel_b[:, 2].square()
 
 
 def torques(joint_torque: torch.Tensor) -> torch.Tensor:
+    """sum tau^2 over the joints."""
     return joint_torque.square().sum(dim=-1)
 
 
 def dof_pos(joint_pos: torch.Tensor, default_joint_pos: torch.Tensor) -> torch.Tensor:
+    """sum (q - q_default)^2: stay near the default pose."""
     return (joint_pos - default_joint_pos).square().sum(dim=-1)
 
 
 def dof_acc(joint_vel: torch.Tensor, last_joint_vel: torch.Tensor, dt_s: float) -> torch.Tensor:
+    """sum ((qd_t - qd_{t-1}) / dt)^2: joint accelerations."""
     return ((joint_vel - last_joint_vel) / dt_s).square().sum(dim=-1)
 
 
 def dof_vel(joint_vel: torch.Tensor) -> torch.Tensor:
+    """sum qd^2: joint velocities."""
     return joint_vel.square().sum(dim=-1)
 
 
 def action_rate(action: torch.Tensor, last_action: torch.Tensor) -> torch.Tensor:
+    """sum (a_t - a_{t-1})^2."""
     return (action - last_action).square().sum(dim=-1)
 
 
@@ -242,13 +161,6 @@ def dof_pos_limits(joint_pos: torch.Tensor, soft_low: torch.Tensor, soft_high: t
     return ((soft_low - joint_pos).clamp_min(0.0) + (joint_pos - soft_high).clamp_min(0.0)).sum(dim=-1)
 
 
-def scale_vectors(names: list[str], scales: RewardScales, dt_s: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-term weights (scale x dt) of the positive and of the negative group, in ``names`` order."""
-    table = dict(scales.items())
-    weights = torch.tensor([table.get(n, 0.0) * dt_s for n in names])
-    return weights.clamp_min(0.0), weights.clamp_max(0.0)
-
-
 def combine_stacked(
     stacked: torch.Tensor,
     positive_w: torch.Tensor,
@@ -262,11 +174,3 @@ def combine_stacked(
     if additive:  # r = max(r_pos + r_neg, 0)
         return ((positive_w + negative_w) @ stacked).clamp_min(0.0)
     return (positive_w @ stacked) * torch.exp((negative_w @ stacked) / negative_sigma)
-
-
-def combine(terms: dict[str, torch.Tensor], scales: RewardScales, dt_s: float, negative_sigma: float) -> torch.Tensor:
-    """r = r_pos exp(r_neg / sigma) with each term times scale and dt (released code)."""
-    names = list(terms)
-    positive_w, negative_w = scale_vectors(names, scales, dt_s)
-    stacked = torch.stack([terms[n] for n in names])
-    return combine_stacked(stacked, positive_w.to(stacked), negative_w.to(stacked), negative_sigma)
