@@ -54,9 +54,8 @@ FAULTS = (
     # observation noise and groups
     Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s",',
           'ObsTerm("joint_vel", 12, 0.05, 0.0, "rad/s",', ("tests/tasks/test_wiring.py",)),
-    Fault("noise_in_critic", T + "env.py",
-          "critic = torch.cat([clean, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)",
-          "critic = torch.cat([noisy, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)", ("tests/tasks/test_wiring.py",)),
+    Fault("noise_in_critic", T + "env.py", "critic = torch.cat([clean, concat(self._critic_privileged, ctx)]",
+          "critic = torch.cat([noisy, concat(self._critic_privileged, ctx)]", ("tests/tasks/test_wiring.py",)),
     Fault("ball_lag_ignored", T + "env.py", "lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])",
           "lagged = ball_pos_in_body(self.ball_history_b[:, 0, :3])", ("tests/tasks/test_env.py",)),
     # PPO and the estimator

@@ -44,16 +44,17 @@ def main() -> None:
     print(f"{'sign':>5} {'planar travel (m)':>18} {'speed (m/s)':>12} {'base height (m)':>16} {'upright g_z':>12}")
     for sign in (1.0, -1.0):
         world.reset()
-        start_xy = world.base_pos_w[:, :2].clone()
+        start_xy = world.snapshot().base_pos_w[:, :2].clone()
         steps = round(args.seconds / world.control_dt_s)
         for k in range(steps):
             world.step(
                 trot_targets(default, world.robot.joint_names, k * world.control_dt_s, sign).repeat(args.envs, 1)
             )
-        travel = (world.base_pos_w[:, :2] - start_xy).norm(dim=1)
+        travel = (world.snapshot().base_pos_w[:, :2] - start_xy).norm(dim=1)
+        s = world.snapshot()
         print(
             f"{sign:>5.0f} {travel.mean():>18.2f} {travel.mean() / args.seconds:>12.2f} "
-            f"{world.base_pos_w[:, 2].mean():>16.2f} {world.projected_gravity_b[:, 2].mean():>12.2f}"
+            f"{s.base_pos_w[:, 2].mean():>16.2f} {s.projected_gravity_b[:, 2].mean():>12.2f}"
         )
     world.close()
 

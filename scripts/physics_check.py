@@ -43,11 +43,14 @@ def standing(world: World) -> dict[str, np.ndarray]:
     for step in range(500):
         world.step(_stand(world))
         if step == 99:
-            base, feet = world.base_pos_w.clone(), world.foot_pos_w.clone()
+            base, feet = (
+                world.snapshot().base_pos_w.clone(),
+                world.snapshot().foot_pos_w.clone(),
+            )
     return {
-        "sink_mm": 1000 * (base[:, 2] - world.base_pos_w[:, 2]).numpy(),
-        "slide_mm": 1000 * (world.foot_pos_w[..., :2] - feet[..., :2]).norm(dim=2).amax(dim=1).numpy(),
-        "drift_mm": 1000 * (world.base_pos_w[:, :2] - base[:, :2]).norm(dim=1).numpy(),
+        "sink_mm": 1000 * (base[:, 2] - world.snapshot().base_pos_w[:, 2]).numpy(),
+        "slide_mm": 1000 * (world.snapshot().foot_pos_w[..., :2] - feet[..., :2]).norm(dim=2).amax(dim=1).numpy(),
+        "drift_mm": 1000 * (world.snapshot().base_pos_w[:, :2] - base[:, :2]).norm(dim=1).numpy(),
     }
 
 
@@ -67,7 +70,7 @@ def main() -> None:
         dr = DomainRandCfg(foot_restitution=(e, e), ball_restitution=(min(e, 1.0),) * 2, **NO_EVENTS)
         world = World(WorldCfg(randomization=dr), 64, seed=0)
         m = standing(world)
-        upright = (world.projected_gravity_b[:, 2] < -0.5).numpy()
+        upright = (world.snapshot().projected_gravity_b[:, 2] < -0.5).numpy()
         d, u = m["drift_mm"], m["drift_mm"][upright]
         print(
             f"| {e} | {(~upright).sum()} of 64 | {np.median(u):.1f} | {np.percentile(u, 95):.1f} | {u.max():.1f} "
@@ -84,7 +87,7 @@ def main() -> None:
     for name, rows in variants.items():
         world = World(WorldCfg(randomization=DomainRandCfg(**NO_EVENTS, **rows)), 64, seed=0)
         m = standing(world)
-        upright = (world.projected_gravity_b[:, 2] < -0.5).numpy()
+        upright = (world.snapshot().projected_gravity_b[:, 2] < -0.5).numpy()
         print(f"| {name} | {(~upright).sum()} of 64 | {np.percentile(m['drift_mm'], 95):.1f} |")
     print("\n| C_D | ball mass (kg) | speed at 2 s | exp(-2 C_D) | worst error over 2 s | largest contact slip (m/s) |")
     print("|---|---|---|---|---|---|")
@@ -96,7 +99,7 @@ def main() -> None:
     world.randomizer.apply(world.backend, world.all_envs())
     qpos, qvel = world.backend.qpos.clone(), world.backend.qvel.clone()
     c, v, r = world.index.ball_qpos.start, world.index.ball_qvel.start, world.cfg.ball.radius_m
-    qpos[:, c : c + 2] = world.base_pos_w[:, :2] + torch.tensor([1.0, 0.0], dtype=torch.float64)
+    qpos[:, c : c + 2] = world.snapshot().base_pos_w[:, :2] + torch.tensor([1.0, 0.0], dtype=torch.float64)
     qpos[:, c + 2] = r
     qvel[:, v : v + 6] = 0.0
     qvel[:, v], qvel[:, v + 4] = 1.0, 1.0 / r

@@ -4,48 +4,26 @@
 
 Runs ``DribbleEnv.step`` with the benchmark's random actions (as ``dexdribbler bench sim
 --task``) under inference mode and one torch thread, and prints the mean milliseconds per step
-of the whole step and of its parts (each part timed by wrapping its function; the parts nest:
-``World.reset`` runs inside ``DribbleEnv.step``, ``ObservationHistory.fill`` inside the
+of the whole step and of its parts (the world's and the env's own timers, ``env.timers``; the
+parts nest: ``Backend.step`` inside ``World.step``, ``ObservationHistory.fill`` inside the
 observations). Then the same number of raw steps (``Backend.step`` with the actuator targets
 of the same actions, as ``bench sim`` times it) for comparison with the rollout inside the task step. ``--count-ops``
 also counts the torch operators one task step dispatches (top-level ``aten::`` calls under
-``torch.profiler``, over 20 steps). ``--compile`` compiles the env's math as training does; the
-parts inside the compiled functions (snapshot, reward) are then not timed on their own.
+``torch.profiler``, over 20 steps). ``--compile`` compiles the env's math as training does (the
+snapshot, reward, guidance and terminations are timed as one part either way).
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import time
-from collections import defaultdict
-from collections.abc import Callable
-from typing import Any
 
 import torch
 
-import dexdribbler.tasks.env as env_module
 from dexdribbler.sim.bench import task_actions
-from dexdribbler.sim.cpu_backend import CpuBackend
-from dexdribbler.sim.world import World
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.history import ObservationHistory
 from dexdribbler.utils.threads import torch_threads
-
-PARTS = {
-    "World.step (physics + world bookkeeping)": (World, "step"),
-    "CpuBackend._rollout (the physics alone)": (CpuBackend, "_rollout"),
-    "World.reset": (World, "reset"),
-    "DribbleEnv._after_physics (reward, ends)": (DribbleEnv, "_after_physics"),
-    "snapshot_fields": (env_module, "snapshot_fields"),
-    "read_kinematics (reset envs)": (env_module, "read_kinematics"),
-    "DribbleEnv._reward (terms, guidance, shaping)": (DribbleEnv, "_reward"),
-    "DribbleEnv._observations": (DribbleEnv, "_observations"),
-    "ObservationHistory.fill (episode starts)": (ObservationHistory, "fill"),
-}
-# traced by torch.compile with --compile (a timer inside would break the graph): not wrapped then
-INSIDE_COMPILED = {"snapshot_fields", "DribbleEnv._reward (terms, guidance, shaping)"}
 
 
 def main() -> None:
@@ -56,39 +34,19 @@ def main() -> None:
     parser.add_argument("--count-ops", action="store_true", help="count the torch ops of one step")
     parser.add_argument("--compile", action="store_true", help="compile the env's math (as training)")
     args = parser.parse_args()
-    totals: dict[str, float] = defaultdict(float)
-
-    def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        @functools.wraps(fn)
-        def wrapper(*a: Any, **k: Any) -> Any:
-            start = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                totals[name] += time.perf_counter() - start
-
-        return wrapper
-
-    for name, (owner, attr) in PARTS.items():
-        if args.compile and (name in INSIDE_COMPILED or attr == "_after_physics"):
-            continue
-        setattr(owner, attr, timed(name, getattr(owner, attr)))
     env = DribbleEnv(DribbleEnvCfg(), args.num_envs, seed=0, threads=args.threads, compile_math=args.compile)
-    if args.compile:  # time the compiled call as a whole
-        name = "DribbleEnv._after_physics (reward, ends)"
-        env._after_physics_math = timed(name, env._after_physics_math)  # type: ignore[method-assign]
     gen = torch.Generator().manual_seed(0)
     actions = task_actions(args.num_envs, env.num_actions, gen)
     with torch_threads(1), torch.inference_mode():
         for i in range(5):  # warm-up
             env.step(actions[i % 8])
-        totals.clear()
+        env.timers.reset()
         resets = 0
         start = time.perf_counter()
         for i in range(args.steps):
             resets += int(env.step(actions[i % 8])[2].sum())
         whole = time.perf_counter() - start
-        task_totals = dict(totals)  # the raw loop below calls the rollout too
+        task_totals = dict(env.timers.seconds)  # the raw loop below is not timed by them
         # as bench sim: the backend's step with the actuator targets of the same actions, cycled
         clip = env.cfg.actions.clip
         controls = [env.world.actuator_targets(env.joint_targets(a.clamp(-clip, clip))) for a in actions]
@@ -103,11 +61,8 @@ def main() -> None:
         f"{resets / args.steps:.1f} resets per step"
     )
     print(f"{'DribbleEnv.step (whole)':48s} {1e3 * whole / args.steps:7.2f} ms/step")
-    for name in PARTS:
-        if args.compile and name in INSIDE_COMPILED:
-            print(f"  {name:46s} (inside the compiled _after_physics)")
-            continue
-        print(f"  {name:46s} {1e3 * task_totals.get(name, 0.0) / args.steps:7.2f} ms/step")
+    for name, seconds in task_totals.items():
+        print(f"  {name:60s} {1e3 * seconds / args.steps:7.2f} ms/step")
     print(f"{'raw step (Backend.step alone, as bench sim)':48s} {1e3 * raw / args.steps:7.2f} ms/step")
     if ops is not None:
         print(f"{'torch ops per task step':48s} {ops:7.0f}")

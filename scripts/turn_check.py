@@ -41,8 +41,8 @@ def main() -> None:
         with torch.inference_mode():
             obs, *_ = env.step(actor(obs))
         if step >= 50:
-            yaw_rates.append(env.world.base_ang_vel_b[:, 2].clone())
-            lateral.append(env.world.base_lin_vel_b[:, 1].clone())
+            yaw_rates.append(env.world.snapshot().base_ang_vel_b[:, 2].clone())
+            lateral.append(env.world.snapshot().base_lin_vel_b[:, 1].clone())
     yaw_rate, vy = torch.stack(yaw_rates).mean(0), torch.stack(lateral).mean(0)
     for i, name in enumerate(COMMANDS):
         rows = slice(i * args.robots, (i + 1) * args.robots)

@@ -98,8 +98,8 @@ def _add_markers(scene: object, env: object) -> None:
     import mujoco
 
     state = env.guidance_state  # type: ignore[attr-defined]
-    base = env.world.base_pos_w[0].cpu().numpy()  # type: ignore[attr-defined]
-    ball = env.world.ball_pos_w[0].cpu().numpy()  # type: ignore[attr-defined]
+    s = env.world.kinematics(env_ids=torch.zeros(1, dtype=torch.long))  # type: ignore[attr-defined]
+    base, ball = s.base_pos_w[0].cpu().numpy(), s.ball_pos_w[0].cpu().numpy()
     arrows = [(ball, env.command_w[0].cpu().numpy(), (0.1, 0.9, 0.1, 1.0))]  # type: ignore[attr-defined]
     if state:
         arrows.append((base, state["v_ref_w"][0].cpu().numpy(), (1.0, 0.55, 0.0, 1.0)))

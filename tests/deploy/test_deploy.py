@@ -31,9 +31,9 @@ from dexdribbler.tasks.env import DribbleEnv
 
 
 def _state(env: DribbleEnv) -> RobotState:
-    w = env.world
-    return RobotState(float(w.sim_time_s[0]), w.joint_pos[0].double().numpy(), w.joint_vel[0].double().numpy(),
-                      w.base_quat_w[0].double().numpy(), w.base_ang_vel_b[0].double().numpy())  # fmt: skip
+    s = env.world.kinematics(dtype=torch.float64)
+    return RobotState(float(env.world.sim_time_s[0]), s.joint_pos[0].numpy(), s.joint_vel[0].numpy(),
+                      s.base_quat_w[0].numpy(), s.base_ang_vel_b[0].numpy())  # fmt: skip
 
 
 def test_the_assembled_observation_is_the_training_envs() -> None:

@@ -75,7 +75,6 @@ def test_a_locomotion_policy_evaluated_as_a_dribbler_is_pointed_to_guided(walker
 
 def test_pusher_is_the_same_walker_under_the_behind_the_ball_planner(walker: Path, tmp_path: Path) -> None:
     from dexdribbler.guidance.planner import behind_ball_command
-    from dexdribbler.tasks.state import read_snapshot
 
     spec = resolve_policy_spec(f"pusher:{walker}")
     assert spec.name == "pusher:last"
@@ -85,7 +84,7 @@ def test_pusher_is_the_same_walker_under_the_behind_the_ball_planner(walker: Pat
     for _ in range(3):
         obs, _, _, _ = env.step(policy(obs))
     policy(obs)
-    s = read_snapshot(env.world, env.device)
+    s = env.world.snapshot(env.device)
     expected = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, env.history[:, -1, 43])
     torch.testing.assert_close(policy.command, expected)
     env.close()

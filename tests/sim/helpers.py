@@ -46,3 +46,8 @@ def place_ball(world: World, pos_xy: np.ndarray, vel_xy: np.ndarray) -> None:
 def stand(world: World) -> torch.Tensor:
     """Joint targets that hold the default pose."""
     return torch.as_tensor(world.robot.default_joint_pos_rad, dtype=torch.float64).expand(world.num_envs, -1)
+
+
+def state(world: World):
+    """The world's snapshot in float64 (the engine's precision, for physics checks)."""
+    return world.snapshot(dtype=torch.float64)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dexdribbler.sim.ball import BallCfg, drag_damping, inertia_ratio
-from tests.sim.helpers import place_ball, quiet_world, stand
+from tests.sim.helpers import place_ball, quiet_world, stand, state
 
 DRAGS = np.array([-0.1, 0.0, 0.2, 0.5])
 
@@ -15,13 +15,13 @@ def test_free_ball_speed_follows_exponential_drag() -> None:
     world = quiet_world(len(DRAGS))
     world.randomizer.params.ball_drag[:, 0] = DRAGS
     world.randomizer.apply_drag(world.backend, world.all_envs())
-    base = world.base_pos_w.numpy()[:, :2]
+    base = state(world).base_pos_w.numpy()[:, :2]
     place_ball(world, base + [1.0, 0.0], np.tile([1.0, 0.0], (len(DRAGS), 1)))
     # keep the robot out of the ball's way: it stands 1 m behind and the ball rolls away
     speeds, times = [], []
     for step in range(1, 101):  # 2 s at 50 Hz
         world.step(stand(world))
-        speeds.append(np.linalg.norm(world.ball_vel_w.numpy()[:, :2], axis=1))
+        speeds.append(np.linalg.norm(state(world).ball_vel_w.numpy()[:, :2], axis=1))
         times.append(step * world.control_dt_s)
     expected = np.exp(-np.outer(times, DRAGS))
     np.testing.assert_allclose(np.array(speeds), expected, rtol=0.02)

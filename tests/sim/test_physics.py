@@ -12,7 +12,7 @@ from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.restitution import combined_restitution
 from dexdribbler.sim.scene import build_scene_xml
 from dexdribbler.sim.world import World, WorldCfg
-from tests.sim.helpers import place_ball, quiet_world, stand
+from tests.sim.helpers import place_ball, quiet_world, stand, state
 
 NO_EVENTS = {"robot_push_velocity_mps": (0.0, 0.0), "ball_teleport_interval_s": 0.0, "ball_perturb_interval_s": 0.0}
 
@@ -131,7 +131,7 @@ def _roll_drag_table(backend: str) -> None:
     params.ball_drag[:, 0], params.ball_mass_kg[:, 0] = drags, masses
     world.randomizer.mark_changed(world.all_envs())
     world.randomizer.apply(world.backend, world.all_envs())
-    base = world.base_pos_w.cpu().numpy()[:, :2]
+    base = state(world).base_pos_w.cpu().numpy()[:, :2]
     place_ball(world, base + [1.0, 0.0], np.tile([1.0, 0.0], (len(drags), 1)))
     r, v = world.cfg.ball.radius_m, world.index.ball_qvel.start
     for step in range(1, 101):  # 2 s
@@ -161,17 +161,21 @@ def _standing(world: World, seconds: float = 10.0) -> dict[str, np.ndarray]:
     qpos[:, c : c + 2] += 3.0
     qvel[:, v : v + 6] = 0.0  # a ball at rest
     world.backend.set_state(torch.arange(world.num_envs), qpos, qvel)
-    start = world.base_pos_w.clone()
+    start = state(world).base_pos_w.clone()
     for step in range(round(seconds / world.control_dt_s)):
         world.step(stand(world))
         if step == round(2.0 / world.control_dt_s) - 1:
-            base2, feet2, ball2 = world.base_pos_w.clone(), world.foot_pos_w.clone(), world.ball_pos_w.clone()
+            base2, feet2, ball2 = (
+                state(world).base_pos_w.clone(),
+                state(world).foot_pos_w.clone(),
+                state(world).ball_pos_w.clone(),
+            )
     return {
         "reset_drop_m": (start[:, 2] - base2[:, 2]).numpy(),
-        "sink_m": (base2[:, 2] - world.base_pos_w[:, 2]).numpy(),
-        "drift_m": (world.base_pos_w[:, :2] - base2[:, :2]).norm(dim=1).numpy(),
-        "slide_m": (world.foot_pos_w[..., :2] - feet2[..., :2]).norm(dim=2).amax(dim=1).numpy(),
-        "ball_m": (world.ball_pos_w - ball2).norm(dim=1).numpy(),
+        "sink_m": (base2[:, 2] - state(world).base_pos_w[:, 2]).numpy(),
+        "drift_m": (state(world).base_pos_w[:, :2] - base2[:, :2]).norm(dim=1).numpy(),
+        "slide_m": (state(world).foot_pos_w[..., :2] - feet2[..., :2]).norm(dim=2).amax(dim=1).numpy(),
+        "ball_m": (state(world).ball_pos_w - ball2).norm(dim=1).numpy(),
     }
 
 
@@ -190,7 +194,7 @@ def test_restitution_does_not_make_a_standing_robot_skate(restitution: float) ->
     motion = _standing(world, seconds=10.0)
     # robots whose sampled CoM (up to 0.15 m off) lies outside the support polygon tip over (a
     # fall, not a skate: 10 of these 64, the same at every restitution); the rest stay put
-    upright = (world.projected_gravity_b[:, 2] < -0.5).numpy()
+    upright = (state(world).projected_gravity_b[:, 2] < -0.5).numpy()
     assert upright.sum() >= 50
     assert np.percentile(motion["drift_m"][upright], 95) <= 0.050
     assert np.median(motion["slide_m"][upright]) <= 0.010
@@ -206,7 +210,7 @@ def test_with_the_com_row_off_every_robot_of_the_dr_table_stands_still(restituti
     )  # fmt: skip
     world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=2)
     motion = _standing(world, seconds=10.0)
-    assert bool((world.projected_gravity_b[:, 2] < -0.5).all())
+    assert bool((state(world).projected_gravity_b[:, 2] < -0.5).all())
     assert np.percentile(motion["drift_m"], 95) <= 0.050
 
 
@@ -215,7 +219,7 @@ def test_robots_that_tip_under_the_com_row_are_held_by_stiffer_gains() -> None:
     cfg = DomainRandCfg(motor_stiffness_scale=(4.0, 4.0), motor_damping_scale=(4.0, 4.0), **NO_EVENTS)
     world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=2)
     motion = _standing(world, seconds=10.0)
-    assert bool((world.projected_gravity_b[:, 2] < -0.5).all())
+    assert bool((state(world).projected_gravity_b[:, 2] < -0.5).all())
     assert np.percentile(motion["drift_m"], 95) <= 0.050
 
 
@@ -223,14 +227,14 @@ def _drop(world: World, height_m: float) -> float:
     """Ball dropped from ``height_m`` above the floor: rebound speed over impact speed."""
     qpos, qvel = world.backend.qpos.clone(), world.backend.qvel.clone()
     c, v = world.index.ball_qpos.start, world.index.ball_qvel.start
-    qpos[:, c : c + 2] = world.base_pos_w[:, :2] + 2.0
+    qpos[:, c : c + 2] = state(world).base_pos_w[:, :2] + 2.0
     qpos[:, c + 2] = world.cfg.ball.radius_m + height_m
     qvel[:, v : v + 6] = 0.0
     world.backend.set_state(torch.arange(world.num_envs), qpos, qvel)
     vz = []
     for _ in range(40):
         world.step(stand(world))
-        vz.append(world.ball_vel_w[:, 2].numpy().copy())
+        vz.append(state(world).ball_vel_w[:, 2].numpy().copy())
     vz = np.array(vz)
     return vz.max(axis=0) / -vz.min(axis=0)
 

@@ -9,7 +9,7 @@ import pytest
 
 from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_to_dampratio
 from dexdribbler.sim.world import World, WorldCfg
-from tests.sim.helpers import quiet_world, stand
+from tests.sim.helpers import quiet_world, stand, state
 
 
 def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
@@ -130,9 +130,9 @@ def test_ball_teleports_kicks_and_robot_pushes_fire_on_their_intervals() -> None
     for w in (base, teleport, push):
         w.step(stand(w))  # step 1: nothing periodic yet (step count 0 before it)
         w.step(stand(w))
-    jump = (teleport.ball_pos_w - base.ball_pos_w)[:, :2].norm(dim=1)
+    jump = (state(teleport).ball_pos_w - state(base).ball_pos_w)[:, :2].norm(dim=1)
     assert (jump > 1e-3).all() and (jump < 2 * 1.0 + 0.05).all()  # two teleports of at most 1 m
-    kick = (push.base_lin_vel_w - base.base_lin_vel_w)[:, :2].norm(dim=1)
+    kick = (state(push).base_lin_vel_w - state(base).base_lin_vel_w)[:, :2].norm(dim=1)
     assert (kick > 1e-3).all()
 
 

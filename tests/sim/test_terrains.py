@@ -10,7 +10,7 @@ import pytest
 
 from dexdribbler.sim.terrains import TerrainCfg, available_terrains, gravel_lattice, make_terrain
 from dexdribbler.sim.world import WorldCfg, compile_scene
-from tests.sim.helpers import place_ball, quiet_world, stand
+from tests.sim.helpers import place_ball, quiet_world, stand, state
 
 
 def test_registry_has_the_paper_terrains() -> None:
@@ -66,12 +66,12 @@ def _lateral_drift(terrain: str) -> float:
     world = quiet_world(4, terrain=terrain, seed=3)
     world.randomizer.params.ball_drag[:, 0] = 0.0
     world.randomizer.apply_drag(world.backend, world.all_envs())
-    base = world.base_pos_w.numpy()[:, :2]
+    base = state(world).base_pos_w.numpy()[:, :2]
     place_ball(world, base + [1.0, 0.0], np.tile([1.0, 0.0], (4, 1)))
-    start = world.ball_pos_w.numpy()[:, 1].copy()
+    start = state(world).ball_pos_w.numpy()[:, 1].copy()
     for _ in range(75):
         world.step(stand(world))
-    return float(np.abs(world.ball_pos_w.numpy()[:, 1] - start).mean())
+    return float(np.abs(state(world).ball_pos_w.numpy()[:, 1] - start).mean())
 
 
 def test_gravel_deflects_a_rolling_ball_and_flat_does_not() -> None:
@@ -83,17 +83,17 @@ def test_ramp_is_felt_by_ball_and_robot() -> None:
     cfg = TerrainCfg(name="ramp", ramp_deg=3.0)
     world = quiet_world(1, terrain="ramp")
     # the robot starts upright in the world frame: its IMU sees the slope at once
-    tilt = np.linalg.norm(world.projected_gravity_b.numpy()[0, :2])
+    tilt = np.linalg.norm(state(world).projected_gravity_b.numpy()[0, :2])
     assert tilt == pytest.approx(math.sin(math.radians(cfg.ramp_deg)), rel=1e-6)
     world.randomizer.params.ball_drag[:, 0] = 0.0
     world.randomizer.apply_drag(world.backend, world.all_envs())
-    base = world.base_pos_w.numpy()[:, :2]
+    base = state(world).base_pos_w.numpy()[:, :2]
     place_ball(world, base + [0.0, 1.0], np.zeros((1, 2)))
     for _ in range(50):  # 1 s
         world.step(stand(world))
     # a rolling shell accelerates down the slope at g sin(a) / (1 + 2/3)
     accel = 9.81 * math.sin(math.radians(cfg.ramp_deg)) / (5 / 3)
-    assert world.ball_vel_w.numpy()[0, 0] == pytest.approx(-accel * 1.0, rel=0.05)
+    assert state(world).ball_vel_w.numpy()[0, 0] == pytest.approx(-accel * 1.0, rel=0.05)
     gravity_w = np.asarray(world.model.opt.gravity)
     assert gravity_w[0] == pytest.approx(-9.81 * math.sin(math.radians(3.0)))
 

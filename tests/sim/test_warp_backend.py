@@ -22,7 +22,7 @@ from dexdribbler.sim.backend import make_backend
 from dexdribbler.sim.world import World, WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
-from tests.sim.helpers import place_ball, quiet_world, stand
+from tests.sim.helpers import place_ball, quiet_world, stand, state
 
 NUM_ENVS = 4
 DEVICE = os.environ.get("DEXDRIBBLER_TEST_WARP_DEVICE", "cpu")
@@ -52,12 +52,13 @@ def _errors(cpu: World, gpu: World) -> dict[str, float]:
     def err(a: torch.Tensor, b: torch.Tensor) -> float:
         return float((a.double() - b.double().cpu()).abs().max())
 
+    a, b = state(cpu), gpu.snapshot(dtype=torch.float64)
     return {
-        "base_m": err(cpu.base_pos_w, gpu.base_pos_w),
-        "joints_rad": err(cpu.joint_pos, gpu.joint_pos),
-        "ball_m": err(cpu.ball_pos_w, gpu.ball_pos_w),
-        "feet_m": err(cpu.foot_pos_w, gpu.foot_pos_w),
-        "foot_force_n": err(cpu.foot_contact_force_w, gpu.foot_contact_force_w),
+        "base_m": err(a.base_pos_w, b.base_pos_w),
+        "joints_rad": err(a.joint_pos, b.joint_pos),
+        "ball_m": err(a.ball_pos_w, b.ball_pos_w),
+        "feet_m": err(a.foot_pos_w, b.foot_pos_w),
+        "foot_force_n": err(a.foot_force, b.foot_force),  # magnitudes
     }
 
 
@@ -71,7 +72,7 @@ def _errors(cpu: World, gpu: World) -> dict[str, float]:
 def test_trajectories_match_the_cpu_backend(randomized: bool, tolerance: dict[str, float]) -> None:
     cpu, gpu = _pair(randomized)
     worst = dict.fromkeys(tolerance, 0.0)
-    start = cpu.base_pos_w.clone()
+    start = state(cpu).base_pos_w
     for step in range(25):  # 0.5 s, 100 physics steps
         targets = _targets(cpu, step)
         assert len(cpu.step(targets)) == 0 and len(gpu.step(targets)) == 0
@@ -81,8 +82,8 @@ def test_trajectories_match_the_cpu_backend(randomized: bool, tolerance: dict[st
     for key, limit in tolerance.items():
         assert worst[key] <= limit, f"{key}: {worst[key]:.3g} > {limit}"
     # the motion is real, so agreement is not trivial
-    assert float((cpu.joint_pos - cpu.robot.default_joint_pos_rad[0]).abs().max()) > 0.1
-    assert float((cpu.base_pos_w - start).abs().max()) > 1e-3
+    assert float((state(cpu).joint_pos - cpu.robot.default_joint_pos_rad[0]).abs().max()) > 0.1
+    assert float((state(cpu).base_pos_w - start).abs().max()) > 1e-3
     np.testing.assert_allclose(gpu.sim_time_s.cpu().numpy(), cpu.sim_time_s.numpy(), atol=1e-5)
 
 
@@ -91,12 +92,12 @@ def test_per_world_drag_follows_the_exponential_law() -> None:
     world = quiet_world(len(drags), backend="warp", backend_device=DEVICE)
     world.randomizer.params.ball_drag[:, 0] = drags
     world.randomizer.apply_drag(world.backend, world.all_envs())
-    base = world.base_pos_w.cpu().numpy()[:, :2]
+    base = state(world).base_pos_w.cpu().numpy()[:, :2]
     place_ball(world, base + [1.0, 0.0], np.tile([1.0, 0.0], (len(drags), 1)))
     speeds = []
     for _ in range(50):  # 1 s
         world.step(stand(world))
-        speeds.append(np.linalg.norm(world.ball_vel_w.cpu().numpy()[:, :2], axis=1))
+        speeds.append(np.linalg.norm(state(world).ball_vel_w.cpu().numpy()[:, :2], axis=1))
     times = np.arange(1, 51) * world.control_dt_s
     np.testing.assert_allclose(np.array(speeds), np.exp(-np.outer(times, drags)), rtol=0.02)
 

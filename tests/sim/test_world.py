@@ -12,7 +12,7 @@ from dexdribbler.sim.backend import make_backend
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import World, WorldCfg
 from dexdribbler.utils.rotations import quat_rotate_inverse, yaw_from_quat
-from tests.sim.helpers import quiet_world, stand
+from tests.sim.helpers import quiet_world, stand, state
 
 
 def _trajectory(seed: int, threads: int, steps: int = 40) -> np.ndarray:
@@ -74,17 +74,19 @@ def test_reset_of_a_subset_leaves_the_rest() -> None:
 
 def test_initial_state_is_standing_with_ball_outside_the_body() -> None:
     world = World(WorldCfg(), 256, seed=0, threads=1)
-    yaw = yaw_from_quat(world.base_quat_w)
+    yaw = yaw_from_quat(state(world).base_quat_w)
     assert yaw.abs().max() <= math.pi
     assert yaw.std() > 1.0
     # the settled standing pose: the default pose sagged under the robot's weight with its PD gains
     settled = torch.as_tensor(world.standing_joint_pos_rad).expand(256, -1)
-    torch.testing.assert_close(world.joint_pos, settled)
+    torch.testing.assert_close(state(world).joint_pos, settled)
     assert (settled - stand(world)).abs().max() < 0.3
     height = torch.full((256,), world.standing_base_height_m, dtype=torch.float64)
-    torch.testing.assert_close(world.base_pos_w[:, 2], height)
-    offset = world.ball_pos_w[:, :2] - world.base_pos_w[:, :2]
-    offset_b = quat_rotate_inverse(world.base_quat_w, torch.cat([offset, torch.zeros(256, 1, dtype=offset.dtype)], 1))
+    torch.testing.assert_close(state(world).base_pos_w[:, 2], height)
+    offset = state(world).ball_pos_w[:, :2] - state(world).base_pos_w[:, :2]
+    offset_b = quat_rotate_inverse(
+        state(world).base_quat_w, torch.cat([offset, torch.zeros(256, 1, dtype=offset.dtype)], 1)
+    )
     inside = (offset_b[:, 0].abs() < 0.3 + 0.09 - 1e-9) & (offset_b[:, 1].abs() < 0.15 + 0.09 - 1e-9)
     assert not inside.any()
     assert (offset.abs() <= 0.75 * math.sqrt(2) + 0.4).all()
@@ -99,27 +101,32 @@ def test_frames() -> None:
     torch.testing.assert_close(vec_b[:, 0], torch.cos(yaw))
     torch.testing.assert_close(vec_b[:, 1], -torch.sin(yaw))
     world = quiet_world(2)
-    torch.testing.assert_close(world.projected_gravity_b, torch.tensor([[0.0, 0.0, -1.0]] * 2, dtype=torch.float64))
+    torch.testing.assert_close(
+        state(world).projected_gravity_b,
+        torch.tensor([[0.0, 0.0, -1.0]] * 2, dtype=torch.float64),
+    )
 
 
 def test_standing_robot_feels_its_weight_on_the_feet() -> None:
     world = quiet_world(1)
     for _ in range(50):
         world.step(stand(world))
-    total = world.foot_contact_force_w[0].norm(dim=-1).sum().item()
+    total = state(world).foot_force[0].sum().item()
     weight = 12.743 * 9.81
     assert total == pytest.approx(weight, rel=0.1)
-    assert world.body_contact_force[0].max().item() == 0.0  # nothing but the feet touches
-    assert world.base_pos_w[0, 2].item() > 0.2
+    assert state(world).body_contact_force[0].max().item() == 0.0  # nothing but the feet touches
+    assert state(world).base_pos_w[0, 2].item() > 0.2
 
 
 def test_body_contact_force_is_read_at_the_end_of_the_step() -> None:
     world = quiet_world(2)
     world.step(stand(world))
     world.backend.sensordata[:, :-1, world.index.body_contact] = 100.0  # earlier substeps do not count
-    assert world.body_contact_force.max().item() == 0.0
+    assert state(world).body_contact_force.max().item() == 0.0
     world.backend.sensordata[1, -1, world.index.body_contact.start + 3] = -6.0  # body 1, x
-    assert world.body_contact_force[1, 1].item() == 6.0 and world.body_contact_force[0].max().item() == 0.0
+    assert (
+        state(world).body_contact_force[1, 1].item() == 6.0 and state(world).body_contact_force[0].max().item() == 0.0
+    )
 
 
 def test_periodic_terrain_wraps_but_reports_unwrapped_positions() -> None:
@@ -129,15 +136,15 @@ def test_periodic_terrain_wraps_but_reports_unwrapped_positions() -> None:
     qpos[0, 0] = 0.49 * period
     qvel[0, 0] = 1.0
     world.backend.set_state(torch.tensor([0]), qpos, qvel)
-    start_ball = world.ball_pos_w[0, 0].item()
+    start_ball = state(world).ball_pos_w[0, 0].item()
     xs = []
     for _ in range(25):
         world.step(stand(world))
-        xs.append(world.base_pos_w[0, 0].item())
+        xs.append(state(world).base_pos_w[0, 0].item())
     assert abs(world.backend.qpos[0, 0].item()) <= period / 2 + 1e-9
     assert world.origin_offset_w[0, 0] == pytest.approx(period)
     assert max(np.abs(np.diff(xs))) < 0.1  # continuous: no jump of a period
-    assert abs(world.ball_pos_w[0, 0].item() - start_ball) < 1.0
+    assert abs(state(world).ball_pos_w[0, 0].item() - start_ball) < 1.0
 
 
 def test_step_rejects_wrong_shapes_and_unknown_backends() -> None:
@@ -162,11 +169,11 @@ def test_a_ball_set_rolling_rolls_on_without_slipping_whatever_its_orientation()
     qpos[1, c + 3 : c + 7] /= qpos[1, c + 3 : c + 7].norm()  # env 1: the ball turned about a tilted axis
     world.backend.set_state(torch.arange(2), qpos, world.backend.qvel.clone())
     heading = world.place_ball_ahead(np.arange(2), 0.8, 1.0, yaw_rad=np.array([math.pi / 2, 2.0]))
-    start = world.ball_vel_w[:, :2].double().numpy()
+    start = state(world).ball_vel_w[:, :2].double().numpy()
     np.testing.assert_allclose(start, heading, atol=1e-9)
     for _ in range(5):  # 0.1 s
         world.step(stand(world))
-    vel = world.ball_vel_w[:, :2].double().numpy()
+    vel = state(world).ball_vel_w[:, :2].double().numpy()
     along = (vel * heading).sum(axis=1)
     drag = float(world.randomizer.params.ball_drag[0, 0])
     expected = math.exp(-drag * 0.1)  # a = -C_D v only: no friction braking

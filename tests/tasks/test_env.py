@@ -14,7 +14,6 @@ from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.state import read_snapshot
 
 
 def make_env(num_envs: int = 4, **overrides: object) -> DribbleEnv:
@@ -98,9 +97,9 @@ def test_ball_observation_is_two_steps_old_and_follows_frame_arrivals() -> None:
     initial = env.get_observations()["critic"][1, ball].clone()
     truth = []
     for _ in range(6):
-        truth.append(read_snapshot(env.world, env.device).ball_pos_b.clone())
+        truth.append(env.world.snapshot(env.device).ball_pos_b.clone())
         obs, *_ = env.step(torch.zeros(2, 12))
-    true_now = read_snapshot(env.world, env.device).ball_pos_b
+    true_now = env.world.snapshot(env.device).ball_pos_b
     truth.append(true_now)
     seen = obs["critic"][0, ball]
     torch.testing.assert_close(seen[:2], truth[-3][0, :2], atol=1e-5, rtol=0)  # 2 steps old
@@ -182,7 +181,7 @@ def test_kickoff_starts_behind_the_ball_facing_the_command() -> None:
     from dexdribbler.tasks.commands import KickoffCfg
 
     env = make_env(64, **quiet_cfg(), kickoff=KickoffCfg(fraction=1.0, ball_distance_m=(0.4, 0.6), yaw_noise_rad=0.3))
-    s = read_snapshot(env.world, env.device)
+    s = env.world.snapshot(env.device)
     moving = env.command_w.norm(dim=-1) > 0
     direction = torch.atan2(env.command_w[:, 1], env.command_w[:, 0])
     yaw_error = torch.atan2(torch.sin(s.yaw - direction), torch.cos(s.yaw - direction))
@@ -191,7 +190,7 @@ def test_kickoff_starts_behind_the_ball_facing_the_command() -> None:
     ahead = s.ball_pos_b[:, 0]  # body frame: the ball straight ahead of the base
     assert ahead.min() >= 0.4 - 1e-3 and ahead.max() <= 0.6 + 1e-3 and s.ball_pos_b[:, 1].abs().max() < 1e-3
     # none: the world's random starts (the ball somewhere around the robot)
-    plain = read_snapshot(make_env(64, **quiet_cfg()).world, env.device)
+    plain = make_env(64, **quiet_cfg()).world.snapshot(env.device)
     assert plain.ball_pos_b[:, 1].abs().max() > 0.2
     assert s.ball_vel_w[:, :2].abs().max() < 1e-6  # at rest by default
     with pytest.raises(ValueError, match="kickoff fraction must be in"):
@@ -205,7 +204,7 @@ def test_kickoff_ball_can_start_rolling_at_the_command() -> None:
 
     kick = KickoffCfg(fraction=1.0, yaw_noise_rad=0.0, ball_speed_fraction=0.5)
     env = make_env(32, **quiet_cfg(), kickoff=kick)
-    s = read_snapshot(env.world, env.device)
+    s = env.world.snapshot(env.device)
     torch.testing.assert_close(s.ball_vel_w[:, :2], 0.5 * env.command_w, atol=1e-4, rtol=1e-4)
     assert env.command_w.norm(dim=-1).max() > 1.0
 

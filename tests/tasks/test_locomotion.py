@@ -19,6 +19,7 @@ from dexdribbler.tasks.locomotion import (
     tracking_lin_vel_yaw,
     yaw_frame_velocity,
 )
+from tests.sim.helpers import state
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +59,7 @@ def test_tracking_terms_on_hand_computed_values() -> None:
 
 
 def test_the_ball_is_parked_out_of_reach_and_never_ends_an_episode(env: LocomotionEnv) -> None:
-    distance = (env.world.ball_pos_w[:, :2] - env.world.base_pos_w[:, :2]).norm(dim=1)
+    distance = (state(env.world).ball_pos_w[:, :2] - state(env.world).base_pos_w[:, :2]).norm(dim=1)
     np.testing.assert_allclose(distance.numpy(), 30.0, atol=1e-6)
     for _ in range(3):
         _, reward, dones, extras = env.step(torch.zeros(4, 12))

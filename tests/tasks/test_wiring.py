@@ -16,6 +16,7 @@ from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.dribbling import POLICY_TERMS, RewardCfg, RewardScales
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.terminations import TerminationCfg
+from tests.sim.helpers import state
 
 YAW = 0.7
 DOCUMENTED_NOISE = {  # the released code's uniform noise per term (docs/task.md), after scaling
@@ -64,8 +65,8 @@ def test_critic_and_estimator_blocks_are_in_the_body_frame() -> None:
     _hand_set_state(env)
     obs = env.get_observations()
     r = _rot_inv(YAW)
-    base_w = env.world.base_pos_w[0].numpy()
-    ball_w = env.world.ball_pos_w[0].numpy()
+    base_w = state(env.world).base_pos_w[0].numpy()
+    ball_w = state(env.world).ball_pos_w[0].numpy()
     ball_b = r @ (ball_w - base_w)
     ball_v_b = r @ np.append(BALL_VEL_W, 0.0)
     critic, estimator = obs["critic"], obs["estimator"]
@@ -170,7 +171,7 @@ def test_the_ball_touching_the_trunk_ends_the_episode_only_under_the_released_ru
     env.step(torch.zeros(2, 12))
     done, log = _ends(env, _ball_on_trunk)
     assert done == ball_contact_ends
-    assert env.world.ground_contact_force[0].max().item() == 0.0  # the trunk is not on the floor
+    assert state(env.world).ground_contact_force[0].max().item() == 0.0  # the trunk is not on the floor
     assert ("ball_body_contact" in env.reward_table.names) != ball_contact_ends
     if not ball_contact_ends:  # the penalty term saw the contact in env 0 only
         row = env.reward_table.row("ball_body_contact")
@@ -233,7 +234,7 @@ def test_the_env_shapes_with_each_modes_form_on_a_hand_set_state(mode: str) -> N
     w = env.world
     qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
     c = w.index.ball_qpos.start
-    foot = w.foot_pos_w[0, 0].double()
+    foot = state(w).foot_pos_w[0, 0].double()
     radius = env.cfg.world.ball.radius_m
     ball = foot + torch.tensor([0.12, 0.0, 0.0], dtype=foot.dtype)
     ball[2] = radius  # on the ground, 0.12 m ahead of the foot: within 0.1 m of the surface
@@ -245,11 +246,11 @@ def test_the_env_shapes_with_each_modes_form_on_a_hand_set_state(mode: str) -> N
     _, reward, dones, _ = env.step(torch.zeros(2, 12))
     assert not dones.any()
     unshaped = (env.episode_sums - before)[-2].double()
-    feet_xy = w.foot_pos_w[..., :2].double()
+    feet_xy = state(w).foot_pos_w[..., :2].double()
     targets = env.guidance_state["foot_targets_w"].double()
     distance = (feet_xy - targets).norm(dim=-1)
-    to_ball = (w.foot_pos_w.double() - w.ball_pos_w[:, None].double()).norm(dim=-1)
-    dv = (w.base_lin_vel_w[:, :2].double() - env.guidance_state["v_ref_w"].double()).norm(dim=-1)
+    to_ball = (state(w).foot_pos_w.double() - state(w).ball_pos_w[:, None].double()).norm(dim=-1)
+    dv = (state(w).base_lin_vel_w[:, :2].double() - env.guidance_state["v_ref_w"].double()).norm(dim=-1)
     dt = env.dt_s
     if mode == "paper":
         free = to_ball < radius + 0.10
@@ -273,7 +274,7 @@ def test_v_ref_is_the_papers_feedback_law_on_the_world_state() -> None:
     env.step(torch.zeros(2, 12))
     w, g = env.world, env.cfg.guidance
     assert g.mode == "paper"
-    v_ball, v_robot = w.ball_vel_w[:, :2].double(), w.base_lin_vel_w[:, :2].double()
+    v_ball, v_robot = state(w).ball_vel_w[:, :2].double(), state(w).base_lin_vel_w[:, :2].double()
     command = env.command_w.double()
     integral = (v_ball - v_robot) * env.dt_s
     expected = g.kp * (v_ball - v_robot) + g.ki * integral + g.kcmd * (v_ball - command)
@@ -292,7 +293,7 @@ def test_foot_targets_are_the_raibert_heuristic_of_v_ref_in_the_yaw_frame() -> N
     _hand_set_state(env)
     env.step(torch.zeros(2, 12))
     w, gait = env.world, env.cfg.gait
-    q = w.base_quat_w.double()
+    q = state(w).base_quat_w.double()
     yaw = torch.atan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
     c, s = torch.cos(yaw), torch.sin(yaw)
     v_ref_w = env.guidance_state["v_ref_w"].double()
@@ -301,10 +302,10 @@ def test_foot_targets_are_the_raibert_heuristic_of_v_ref_in_the_yaw_frame() -> N
     left = torch.tensor([-1.0, 1.0, -1.0, 1.0], dtype=torch.float64)
     phase = (1.0 - 2.0 * foot_indices(env.gait_index, gait).double()).abs() - 0.5
     half_period = gait.duration / gait.frequency_hz
-    yaw_rate = w.base_ang_vel_b[:, 2].double()
+    yaw_rate = state(w).base_ang_vel_b[:, 2].double()
     x = 0.225 * front + phase * v_ref_yaw[:, :1] * half_period
     y = 0.15 * left + phase * (front * yaw_rate[:, None] * 0.225 + v_ref_yaw[:, 1:]) * half_period
-    base = w.base_pos_w[:, None, :2].double()
+    base = state(w).base_pos_w[:, None, :2].double()
     expected = base + torch.stack([c[:, None] * x - s[:, None] * y, s[:, None] * x + c[:, None] * y], dim=-1)
     torch.testing.assert_close(env.guidance_state["foot_targets_w"].double(), expected, rtol=1e-4, atol=1e-5)
     assert (phase[0].abs() > 0.1).any() and v_ref_yaw[0].norm() > 0.3  # a state where the offsets matter

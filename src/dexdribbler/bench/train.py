@@ -74,23 +74,15 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
             save_interval=10**6, compile=cfg.compile, precision=precision, init="none",  # type: ignore[arg-type]
         )  # fmt: skip
         trainer = Trainer(train, quiet=True)
-        physics = {"s": 0.0}
-        world_step = trainer.env.world.step
-
-        def timed_step(targets):
-            start = time.perf_counter()
-            out = world_step(targets)
-            physics["s"] += time.perf_counter() - start
-            return out
-
-        trainer.env.world.step = timed_step  # type: ignore[method-assign]
+        timers = trainer.env.timers
         trainer.cfg.iterations = 1
         trainer.learn()  # warm-up
-        physics["s"] = 0.0
+        timers.reset()
         trainer.cfg.iterations = cfg.iterations + 1
         start = time.perf_counter()
         rows = trainer.learn()[1:]
         wall = time.perf_counter() - start
+        physics_s = timers.seconds["World.step (physics + world bookkeeping)"]
         compiled = trainer.env.math_compiled
         resolved = trainer.precision
         trainer.close()
@@ -100,8 +92,8 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         "env_steps_per_s": steps / wall,
         "seconds_per_iteration": wall / cfg.iterations,
         "breakdown_s_per_iteration": {
-            "physics": physics["s"] / cfg.iterations,
-            "env_logic": (env_s - physics["s"]) / cfg.iterations,
+            "physics": physics_s / cfg.iterations,
+            "env_logic": (env_s - physics_s) / cfg.iterations,
             "inference": sum(r["inference_s"] for r in rows) / cfg.iterations,
             "update": sum(r["update_s"] for r in rows) / cfg.iterations,
         },

@@ -25,7 +25,6 @@ from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import Detection, MountedCamera
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import World, WorldCfg
-from dexdribbler.utils.rotations import quat_rotate_inverse
 
 
 @dataclass
@@ -133,12 +132,10 @@ class SimRobot:
         return float(self.world.sim_time_s[0])
 
     def read_state(self) -> RobotState:
-        w = self.world
-        qvel_gyro = w.base_ang_vel_b[0].numpy().astype(np.float64)
+        s = self.world.kinematics(dtype=torch.float64)
         return RobotState(
-            time_s=self.time_s, joint_pos_rad=w.joint_pos[0].numpy().astype(np.float64),
-            joint_vel_radps=w.joint_vel[0].numpy().astype(np.float64),
-            quat_wxyz=w.base_quat_w[0].numpy().astype(np.float64), gyro_radps=qvel_gyro,
+            time_s=self.time_s, joint_pos_rad=s.joint_pos[0].numpy(), joint_vel_radps=s.joint_vel[0].numpy(),
+            quat_wxyz=s.base_quat_w[0].numpy(), gyro_radps=s.base_ang_vel_b[0].numpy(),
         )  # fmt: skip
 
     def send(self, targets_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
@@ -150,12 +147,12 @@ class SimRobot:
 
     def ball_truth_b(self) -> np.ndarray:
         """The ball's true position in the body frame (for logs and tests; not an input)."""
-        w = self.world
-        return quat_rotate_inverse(w.base_quat_w[0], w.ball_pos_w[0] - w.base_pos_w[0]).numpy().astype(np.float64)
+        s = self.world.kinematics(env_ids=np.zeros(1, dtype=np.int64), dtype=torch.float64)
+        return s.ball_pos_b[0].numpy()
 
     def truth_w(self) -> np.ndarray:
-        w = self.world
-        return torch.cat([w.base_pos_w[0], w.ball_pos_w[0]]).numpy().astype(np.float64)
+        s = self.world.kinematics(env_ids=np.zeros(1, dtype=np.int64), dtype=torch.float64)
+        return torch.cat([s.base_pos_w[0], s.ball_pos_w[0]]).numpy()
 
     def frames(self) -> list[CameraFrame]:
         now, out = self.time_s, []

@@ -200,12 +200,12 @@ def rollout(
             actions = policy(obs)
         with torch_threads(1), torch.inference_mode():
             obs, _, _, _ = env.step(actions)
-        w = env.world
+        s = env.world.snapshot(dtype=torch.float64)
         records["command_w"].append(env.command_w.cpu().numpy().copy())
-        records["ball_pos_w"].append(w.ball_pos_w.cpu().numpy()[:, :2].copy())
-        records["ball_vel_w"].append(w.ball_vel_w.cpu().numpy()[:, :2].copy())
-        records["base_pos_w"].append(w.base_pos_w.cpu().numpy()[:, :2].copy())
-        fallen.append((w.ground_contact_force > 1.0).any(dim=1).cpu().numpy())  # the terrain, not the ball
+        records["ball_pos_w"].append(s.ball_pos_w.cpu().numpy()[:, :2])
+        records["ball_vel_w"].append(s.ball_vel_w.cpu().numpy()[:, :2])
+        records["base_pos_w"].append(s.base_pos_w.cpu().numpy()[:, :2])
+        fallen.append((s.ground_contact_force > 1.0).any(dim=1).cpu().numpy())  # the terrain, not the ball
         if progress and (t + 1) % max(1, steps // 10) == 0:
             rate = (t + 1) / (time.perf_counter() - start)
             eta = (steps - t - 1) / rate

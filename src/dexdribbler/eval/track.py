@@ -114,11 +114,11 @@ def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: f
             actions = policy(obs)
         with torch_threads(1), torch.inference_mode():
             obs, _, _, _ = env.step(actions)
-        w = env.world
-        v_yaw = yaw_frame_velocity(w.base_lin_vel_w.float(), torch.atan2(*_heading(w)))
+        s = env.world.snapshot()
+        v_yaw = yaw_frame_velocity(s.base_lin_vel_w, s.yaw)
         lin_err.append((v_yaw - env.velocity_command[:, :2]).norm(dim=1).numpy())
-        yaw_err.append((w.base_ang_vel_b[:, 2].float() - env.velocity_command[:, 2]).abs().numpy())
-        fallen.append((w.ground_contact_force > 1.0).any(dim=1).numpy())
+        yaw_err.append((s.base_ang_vel_b[:, 2] - env.velocity_command[:, 2]).abs().numpy())
+        fallen.append((s.ground_contact_force > 1.0).any(dim=1).numpy())
     env.close()
     fell = np.logical_or.accumulate(np.array(fallen), axis=0)  # (steps, N): fallen by step t
     scored = ~fell
@@ -131,12 +131,6 @@ def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: f
         "mean_command_speed_mps": float(schedule[..., :2].norm(dim=-1).mean()),
         "unstable_resets": int(env.world.unstable_resets),
     }
-
-
-def _heading(world) -> tuple[torch.Tensor, torch.Tensor]:
-    """(sin yaw, cos yaw) of the base."""
-    w, x, y, z = world.base_quat_w.float().unbind(-1)
-    return 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
 
 
 def eval_track(cfg: EvalTrackCfg) -> dict:

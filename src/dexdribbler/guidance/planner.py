@@ -32,7 +32,6 @@ from tensordict import TensorDict
 
 from dexdribbler.guidance.feedback import saturate
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.state import read_snapshot
 from dexdribbler.utils.rotations import rotate_yaw_inverse
 
 PREFIX = "guided:"
@@ -119,7 +118,7 @@ class GuidedPolicy:
         env = self.env
         yaw = env.history[:, -1, 43] / env.obs_scale[43]
         if self.planner == "behind-ball":
-            s = read_snapshot(env.world, env.device)
+            s = env.world.snapshot(env.device)
             command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain)
         else:
             v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)

@@ -38,7 +38,6 @@ from dexdribbler.perception.observer import BallObserver, MountedCamera
 from dexdribbler.perception.pipeline import MEASUREMENTS, PerceptionPipeline, fuse
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
-from dexdribbler.utils.rotations import quat_rotate_inverse
 
 
 @dataclass
@@ -159,9 +158,8 @@ def recorded_run(cfg: PerceptionEvalCfg) -> dict[str, object]:
         with torch.inference_mode():
             env.command_w[:] = heading * cfg.ball_speed_mps
             obs, _, _, _ = env.step(policy(obs))
-        s = env.world
-        rel_w = (s.ball_pos_w - s.base_pos_w)[:1]
-        truth.append(quat_rotate_inverse(s.base_quat_w[:1], rel_w.to(s.base_quat_w.dtype))[0, :2].cpu().numpy())
+        s = env.world.kinematics(env_ids=np.zeros(1, dtype=np.int64), dtype=torch.float64)
+        truth.append(s.ball_pos_b[0, :2].cpu().numpy())
         out = pipe.perceive(0)
         estimates.append(np.full(2, np.nan) if out["estimate_b"] is None else out["estimate_b"][:2])
         measured.append(out["measurements"])

@@ -20,7 +20,6 @@ from dexdribbler.perception.kalman import KalmanCfg
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.perception.render import FisheyeRenderer, mask_box
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.utils.rotations import quat_rotate_inverse
 
 MEASUREMENTS: tuple[str, ...] = (
     "viewing_angle_front",
@@ -116,14 +115,12 @@ class PerceptionPipeline:
                 detections.append(None)
                 continue
             detections.append(self._detect(renderer))
-        world = self.env.world
-        quat = world.base_quat_w[env_id : env_id + 1]
-        vel_b = quat_rotate_inverse(quat, world.ball_vel_w[env_id : env_id + 1].to(quat.dtype))[0].cpu().numpy()
-        estimated = vel_b + self.rng.normal(0.0, VELOCITY_NOISE_MPS, size=3)
-        base_vel_b = world.base_lin_vel_b[env_id].cpu().numpy()  # the estimator's target; its error is in `estimated`
-        gyro_b = world.base_ang_vel_b[env_id].cpu().numpy()
-        height = float(world.base_pos_w[env_id, 2] - world.ground_height_at_base[env_id])
-        up_b = -world.projected_gravity_b[env_id].cpu().numpy()  # what the IMU gives on the robot
+        s = self.env.world.kinematics(env_ids=np.array([env_id]), dtype=torch.float64)
+        estimated = s.ball_vel_b[0].cpu().numpy() + self.rng.normal(0.0, VELOCITY_NOISE_MPS, size=3)
+        base_vel_b = s.base_lin_vel_b[0].cpu().numpy()  # the estimator's target; its error is in `estimated`
+        gyro_b = s.base_ang_vel_b[0].cpu().numpy()
+        height = float(s.base_height[0])
+        up_b = -s.projected_gravity_b[0].cpu().numpy()  # what the IMU gives on the robot
         inputs = {
             "detections": [None if d is None else [*map(float, d.box), float(d.confidence)] for d in detections],
             "ball_vel_b": estimated.tolist(), "base_vel_b": base_vel_b.tolist(), "gyro_b": gyro_b.tolist(),

@@ -87,25 +87,6 @@ def task_actions(
     return [0.5 * torch.randn(num_envs, num_actions, generator=generator).to(device) for _ in range(count)]
 
 
-def read_state(world: World) -> list[torch.Tensor]:
-    """What a task reads from the world every step."""
-    return [
-        world.base_pos_w,
-        world.base_quat_w,
-        world.base_lin_vel_b,
-        world.base_ang_vel_b,
-        world.projected_gravity_b,
-        world.joint_pos,
-        world.joint_vel,
-        world.ball_pos_w,
-        world.ball_vel_w,
-        world.foot_pos_w,
-        world.foot_contact_force_w,
-        world.body_contact_force,
-        world.joint_torque,
-    ]
-
-
 def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
     """Measure and return the figures (see module docstring)."""
     if cfg.num_envs < 1:
@@ -152,18 +133,11 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
             env.step(actions[i % len(actions)])
         else:
             world.step(targets[i % len(targets)])
-            read_state(world)
+            world.snapshot()  # what a task reads every step
 
     # split the full step: time inside World.step (physics + world bookkeeping) and the rest
-    world_step, in_world = world.step, {"s": 0.0}
-
-    def timed_world_step(joint_targets: torch.Tensor) -> np.ndarray:
-        start = time.perf_counter()
-        out = world_step(joint_targets)
-        in_world["s"] += time.perf_counter() - start
-        return out
-
-    world.step = timed_world_step  # type: ignore[method-assign]
+    # split the full step: time inside World.step (physics + world bookkeeping, its own timer) and the rest
+    world_step_s = "World.step (physics + world bookkeeping)"
     full_time = {"s": 0.0, "steps": 0}
 
     # as during rsl-rl rollouts: inference mode, and the cores belong to the physics threads
@@ -173,7 +147,8 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
             full_step(i)
         warmup_s = time.perf_counter() - warmup_start
         recorder.calls.clear()
-        in_world["s"] = 0.0
+        world.timers.reset()
+        copies_s = 0.0
         for _ in range(cfg.blocks):
             recorder.start()
             start, n = time.perf_counter(), 0
@@ -182,12 +157,13 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
                 n += 1
             backend.synchronize()
             elapsed = time.perf_counter() - start - recorder.stop()
-            in_world["s"] -= recorder.copy_s
+            copies_s += recorder.copy_s
             rates["full"].append(n * cfg.num_envs / elapsed)
             full_time["s"] += elapsed
             full_time["steps"] += n
             raw_s = recorder.replay(substeps)
             rates["raw"].append(recorder.raw_steps * cfg.num_envs / raw_s)
+    in_world_s = world.timers.seconds[world_step_s] - copies_s
     world.close()
     # each block pair ran back to back: the median of their ratios is robust to the
     # machine's own drift, which moves both loops of a pair alike
@@ -199,8 +175,8 @@ def run_bench_sim(cfg: BenchSimCfg) -> dict[str, object]:
         "ratio": ratio,
         "physics_steps_per_s": full * substeps,
         "full_step_ms": 1e3 * full_time["s"] / full_time["steps"],
-        "world_step_ms": 1e3 * in_world["s"] / full_time["steps"],
-        "outside_world_step_ms": 1e3 * (full_time["s"] - in_world["s"]) / full_time["steps"],
+        "world_step_ms": 1e3 * in_world_s / full_time["steps"],
+        "outside_world_step_ms": 1e3 * (full_time["s"] - in_world_s) / full_time["steps"],
         "warmup_s": warmup_s,
         "num_envs": cfg.num_envs,
         "threads": threads,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from dataclasses import dataclass, field
 
 import mujoco
@@ -23,9 +24,10 @@ from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer, DRPar
 from dexdribbler.sim.restitution import BounceSwitch
 from dexdribbler.sim.robots import RobotSpec, get_robot
 from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
+from dexdribbler.sim.state import Kinematics, Snapshot, snapshot_fields
 from dexdribbler.sim.terrains import Terrain, TerrainCfg, make_terrain
-from dexdribbler.utils.rotations import quat_rotate_inverse, yaw_from_quat
-from dexdribbler.utils.vectors import vector_norms
+from dexdribbler.utils.rotations import yaw_from_quat
+from dexdribbler.utils.timing import Timers
 
 
 @dataclass(frozen=True)
@@ -124,109 +126,62 @@ class World:
         self._default_qpos = torch.as_tensor(self.robot.default_joint_pos_rad, dtype=torch.float64)
         self._offset_t = torch.from_numpy(self.origin_offset_w).to(self.device)
         gravity = torch.tensor(self.model.opt.gravity / np.linalg.norm(self.model.opt.gravity))
+        self.timers = Timers()
+        """Wall-clock totals of the world's and the env's step parts (``utils/timing.py``)."""
         self.gravity_direction_w = gravity.to(self.device)
         """(3,) unit vector of gravity in the world frame (tilted on ramps)."""
         self.reset()
 
-    # ------------------------------------------------------------------ state views
-    @property
-    def base_pos_w(self) -> torch.Tensor:
-        return self.backend.qpos[:, self.index.base_qpos][:, :3] + self._offset_t
+    # ------------------------------------------------------------------ the state, in named frames
+    def snapshot_inputs(
+        self,
+        device: torch.device | str = "cpu",
+        env_ids: torch.Tensor | np.ndarray | None = None,
+        sensors: bool = True,
+        dtype: torch.dtype = torch.float32,
+    ) -> tuple:
+        """The arguments of :func:`~dexdribbler.sim.state.snapshot_fields` for the rows ``env_ids``
+        (default all): the backend's arrays, the envs' origin offsets and the terrain height under
+        the base (what the env passes to its compiled step math)."""
+        device = torch.device(device)
+        rows = slice(None) if env_ids is None else torch.as_tensor(env_ids).cpu()
+        offset = self.origin_offset_w if env_ids is None else self.origin_offset_w[np.asarray(rows)]
+        offset_t = torch.from_numpy(offset).to(device=device, dtype=dtype) if offset.any() else None
+        ground = None if self.terrain_is_flat else self._ground_height_at_base().to(device=device, dtype=dtype)[rows]
+        readings = self.backend.sensordata[rows, -1] if sensors else None
+        qpos, qvel = self.backend.qpos[rows], self.backend.qvel[rows]
+        return (qpos, qvel, readings, offset_t, ground, self.gravity_direction_w, self.index, device, dtype)
 
-    @property
-    def base_quat_w(self) -> torch.Tensor:
-        return self.backend.qpos[:, self.index.base_qpos][:, 3:7]
+    def snapshot(
+        self,
+        device: torch.device | str = "cpu",
+        env_ids: torch.Tensor | np.ndarray | None = None,
+        dtype: torch.dtype = torch.float32,
+    ) -> Snapshot:
+        """The state of the envs ``env_ids`` (default all) and what the sensors read at the end of
+        the last physics step, in named frames (``sim/state.py``); a copy."""
+        return Snapshot(**snapshot_fields(*self.snapshot_inputs(device, env_ids, True, dtype)))
 
-    @property
-    def base_lin_vel_w(self) -> torch.Tensor:
-        return self.backend.qvel[:, self.index.base_qvel][:, :3]
-
-    @property
-    def base_lin_vel_b(self) -> torch.Tensor:
-        return quat_rotate_inverse(self.base_quat_w, self.base_lin_vel_w)
-
-    @property
-    def base_ang_vel_b(self) -> torch.Tensor:
-        """MuJoCo's free-joint angular velocity is already in the body frame."""
-        return self.backend.qvel[:, self.index.base_qvel][:, 3:6]
-
-    @property
-    def projected_gravity_b(self) -> torch.Tensor:
-        quat_w = self.base_quat_w
-        return quat_rotate_inverse(quat_w, self.gravity_direction_w.to(quat_w.dtype).expand(self.num_envs, 3))
-
-    @property
-    def joint_pos(self) -> torch.Tensor:
-        return self.backend.qpos[:, self.index.joint_qpos]
-
-    @property
-    def joint_vel(self) -> torch.Tensor:
-        return self.backend.qvel[:, self.index.joint_qvel]
-
-    @property
-    def ball_pos_w(self) -> torch.Tensor:
-        return self.backend.qpos[:, self.index.ball_qpos][:, :3] + self._offset_t
-
-    @property
-    def ball_vel_w(self) -> torch.Tensor:
-        return self.backend.qvel[:, self.index.ball_qvel][:, :3]
-
-    @property
-    def foot_pos_w(self) -> torch.Tensor:
-        """(N, feet, 3) at the end of the last step."""
-        data = self.backend.sensordata[:, -1, self.index.foot_pos]
-        return data.reshape(self.num_envs, -1, 3) + self._offset_t[:, None, :]
-
-    @property
-    def foot_vel_w(self) -> torch.Tensor:
-        """(N, feet, 3) foot site linear velocities at the end of the last step."""
-        return self.backend.sensordata[:, -1, self.index.foot_vel].reshape(self.num_envs, -1, 3)
-
-    @property
-    def reference_pos_w(self) -> torch.Tensor:
-        """(N, 3) origin of the robot's ball reference body (Go1: FR thigh shoulder)."""
-        return self.backend.sensordata[:, -1, self.index.reference_pos] + self._offset_t
-
-    @property
-    def reference_vel_w(self) -> torch.Tensor:
-        return self.backend.sensordata[:, -1, self.index.reference_vel]
+    def kinematics(
+        self,
+        device: torch.device | str = "cpu",
+        env_ids: torch.Tensor | np.ndarray | None = None,
+        dtype: torch.dtype = torch.float32,
+    ) -> Kinematics:
+        """The fields that follow from qpos and qvel alone (what envs just reset need, whose
+        sensors still hold the last physics step's readings); a copy."""
+        return Kinematics(**snapshot_fields(*self.snapshot_inputs(device, env_ids, False, dtype)))
 
     @property
     def terrain_is_flat(self) -> bool:
         """The ground is the plane z = 0 everywhere (no height field, no periodic shape)."""
         return self.terrain.flat
 
-    @property
-    def ground_height_at_base(self) -> torch.Tensor:
-        """(N,) terrain height under the base (m)."""
-        if self.terrain_is_flat:
-            return torch.zeros(self.num_envs, dtype=torch.float64, device=self.device)
+    def _ground_height_at_base(self) -> torch.Tensor:
+        """(N,) terrain height under the base (m), float64."""
         xy = _host(self.backend.qpos)[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
         heights = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
         return torch.from_numpy(heights).to(self.device)
-
-    @property
-    def foot_contact_force_w(self) -> torch.Tensor:
-        """(N, feet, 3) net contact force on each foot at the end of the last step."""
-        return self.backend.sensordata[:, -1, self.index.foot_force].reshape(self.num_envs, -1, 3)
-
-    @property
-    def body_contact_force(self) -> torch.Tensor:
-        """(N, contact bodies) contact force magnitude at the end of the last step: contacts are
-        read once per control step, after its last substep, as the released code reads Isaac
-        Gym's net contact forces."""
-        return vector_norms(self.backend.sensordata[:, -1, self.index.body_contact])
-
-    @property
-    def ground_contact_force(self) -> torch.Tensor:
-        """(N, termination bodies) the largest contact force of each with the terrain (a fall;
-        the ball touching them is not counted), at the end of the last step."""
-        return vector_norms(self.backend.sensordata[:, -1, self.index.ground_contact])
-
-    @property
-    def joint_torque(self) -> torch.Tensor:
-        """(N, joints) actuator torque at the end of the last step."""
-        return self.backend.sensordata[:, -1, self.index.joint_torque]
 
     @property
     def sim_time_s(self) -> torch.Tensor:
@@ -281,6 +236,10 @@ class World:
         ids = self.all_envs() if env_ids is None else np.asarray(env_ids, dtype=np.int64)
         if len(ids) == 0:
             return
+        with self.timers.section("World.reset"):
+            self._reset(ids)
+
+    def _reset(self, ids: np.ndarray) -> None:
         self.randomizer.sample(ids)
         self.randomizer.apply(self.backend, ids)
         self.bounce.reset(self.backend, ids)
@@ -354,9 +313,13 @@ class World:
         The per-env joint calibration offset is added to the targets (released code).
         Returns the ids of envs that were unstable and have been reset.
         """
+        start = time.perf_counter()
         self._interval_events()
         expected_time = self.backend.sim_time + self.cfg.physics.substeps * self.cfg.physics.timestep_s
-        self.backend.step(self.actuator_targets(joint_targets_rad), self.cfg.physics.substeps)
+        controls = self.actuator_targets(joint_targets_rad)
+        physics_start = time.perf_counter()
+        self.backend.step(controls, self.cfg.physics.substeps)
+        self.timers.add("Backend.step (the physics)", time.perf_counter() - physics_start)
         self.step_count += 1
         self._switch_bounces()
         bad = self._unstable(expected_time)
@@ -366,6 +329,7 @@ class World:
         self.last_unstable = bad
         if self.terrain.period_m:
             self._wrap(self.terrain.period_m)
+        self.timers.add("World.step (physics + world bookkeeping)", time.perf_counter() - start)
         return bad
 
     def actuator_targets(self, joint_targets_rad: torch.Tensor) -> torch.Tensor:
@@ -378,7 +342,7 @@ class World:
         """Feet and ball: vertical velocity and contact after the step, to :attr:`bounce`."""
         sensors = self.backend.sensordata[:, -1]
         feet = sensors[:, self.index.foot_vel].reshape(self.num_envs, -1, 3)[:, :, 2]
-        vz_w = torch.cat([feet, self.ball_vel_w[:, 2:3]], dim=1)
+        vz_w = torch.cat([feet, self.backend.qvel[:, self.index.ball_qvel][:, 2:3]], dim=1)
         force = sensors[:, self.index.foot_force].reshape(self.num_envs, -1, 3).abs().sum(dim=2)
         in_contact = torch.cat([force, sensors[:, self.index.ball_contact]], dim=1) > 0
         self.bounce.update(self.backend, vz_w, in_contact)

@@ -18,6 +18,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from dexdribbler.sim.state import Kinematics, Snapshot, snapshot_fields
 from dexdribbler.sim.world import World
 from dexdribbler.tasks import dribbling as D
 from dexdribbler.tasks import rewards as R
@@ -27,7 +28,6 @@ from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.gait import advance_gait_index, desired_contact_states, foot_indices
 from dexdribbler.tasks.history import ObservationHistory
 from dexdribbler.tasks.observations import ball_pos_in_body, prediction_gains
-from dexdribbler.tasks.state import Kinematics, Snapshot, read_kinematics, snapshot_fields, snapshot_inputs
 from dexdribbler.tasks.terms import ObsTerm, RewardTable, StepContext, concat, layout, scale_vector, without_noise
 from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
@@ -78,6 +78,8 @@ class DribbleEnv(VecEnv):
             cfg.world, num_envs, seed=seed, backend=backend, threads=threads, backend_device=backend_device
         )
         self.robot = self.world.robot
+        self.timers = self.world.timers
+        """Wall-clock totals of the step's parts, the world's and the env's (``utils/timing.py``)."""
         self.dt_s = self.world.control_dt_s
         self.num_actions = self.robot.num_joints
         self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
@@ -182,13 +184,13 @@ class DribbleEnv(VecEnv):
 
     # ------------------------------------------------------------------ rsl-rl interface
     def get_observations(self) -> TensorDict:
-        return self._observations(read_kinematics(self.world, self.device), add_to_history=False)
+        return self._observations(self.world.kinematics(self.device), add_to_history=False)
 
     def reset_all(self) -> TensorDict:
         ids = torch.arange(self.num_envs, device=self.device)
         self.world.reset()
         self._start_episodes(ids)
-        self._reset_buffers(ids, read_kinematics(self.world, self.device))
+        self._reset_buffers(ids, self.world.kinematics(self.device))
         return self.get_observations()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -204,9 +206,10 @@ class DribbleEnv(VecEnv):
             unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
         # a new camera frame arrives with the env's frame rate (drawn here: no generator in compiled code)
         arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
-        fields_now, feet_idx, reward, dones, causes, metrics = self._after_physics_math(
-            snapshot_inputs(self.world, self.device), actions, target, unstable, arrived
-        )
+        with self.timers.section("DribbleEnv._after_physics (state, reward, guidance, ends)"):
+            fields_now, feet_idx, reward, dones, causes, metrics = self._after_physics_math(
+                self.world.snapshot_inputs(self.device), actions, target, unstable, arrived
+            )
         s = Snapshot(**fields_now)
         time_out = causes["time_out"]
         if not cfg.terminations.ball_too_far_is_failure:  # a restart that PPO bootstraps
@@ -233,9 +236,11 @@ class DribbleEnv(VecEnv):
             self._start_episodes(reset_ids)
             # the rest of the step reads only kinematic fields of the reset envs (their sensor
             # fields keep the readings of the physics step that ended their episodes)
-            s.update_rows(reset_ids, read_kinematics(self.world, self.device, reset_ids))
+            with self.timers.section("World.kinematics (reset envs)"):
+                s.update_rows(reset_ids, self.world.kinematics(self.device, reset_ids))
             self._reset_buffers(reset_ids, s)
-        obs = self._observations(s, add_to_history=True, feet_idx=feet_idx, started=reset_ids)
+        with self.timers.section("DribbleEnv._observations"):
+            obs = self._observations(s, add_to_history=True, feet_idx=feet_idx, started=reset_ids)
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
 
@@ -248,7 +253,7 @@ class DribbleEnv(VecEnv):
         arrived: torch.Tensor,
     ) -> tuple[Tensors, torch.Tensor, torch.Tensor, torch.Tensor, Tensors, Tensors]:
         """The whole-batch tensor work after the physics (the env may compile it): the snapshot
-        (``inputs``: :func:`snapshot_inputs`), the gait clock, the reward with guidance and
+        (``inputs``: ``World.snapshot_inputs``), the gait clock, the reward with guidance and
         shaping, the termination causes (``unstable`` from the world; timeouts only where no
         failure), the episode sums and the ball's lag buffer (``arrived``: camera frames).
         Returns the snapshot's fields, the feet's gait indices, the reward, the episode ends, the
@@ -351,7 +356,7 @@ class DribbleEnv(VecEnv):
     def observe_command(self) -> None:
         """Write the current command into the newest step of the policy history (an experiment
         or a viewer that sets ``command_w`` between steps: the env wrote the previous one)."""
-        yaw = read_kinematics(self.world, self.device).yaw
+        yaw = self.world.kinematics(self.device).yaw
         columns = slice(self.step_obs_dim - 2, self.step_obs_dim)
         command_yaw = rotate_yaw_inverse(yaw, self.command_w) * self.obs_scale[columns]
         self.observation_history.set_latest(columns, command_yaw)
@@ -387,7 +392,8 @@ class DribbleEnv(VecEnv):
         noisy, critic, estimator = self._observation_groups(s, feet_idx, uniform.to(self.device), params)
         if add_to_history:
             self.observation_history.push(noisy)
-        self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)
+        with self.timers.section("ObservationHistory.fill (episode starts)"):
+            self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)
         return TensorDict(
             {
                 "policy": self.observation_history.flat(),
@@ -473,7 +479,7 @@ class DribbleEnv(VecEnv):
     def reset_history(self) -> None:
         """Re-read the state into the ball buffers and fill the history with the current
         observation (after an external edit of the world state, e.g. by an experiment)."""
-        s = read_kinematics(self.world, self.device)
+        s = self.world.kinematics(self.device)
         ids = torch.arange(self.num_envs, device=self.device)
         self._fill_ball_buffers(ids, s)
         saved = self.episode_length_buf.clone()

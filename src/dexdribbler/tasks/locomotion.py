@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from dexdribbler.sim.state import Snapshot
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.config import DribbleEnvCfg
@@ -37,7 +38,6 @@ from dexdribbler.tasks.dribbling import dr_terms
 from dexdribbler.tasks.env import DribbleEnv, Tensors
 from dexdribbler.tasks.gait import desired_contact_states
 from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms
-from dexdribbler.tasks.state import Snapshot
 from dexdribbler.tasks.terms import ObsTerm, StepContext, reward_term, scales_config, without_noise
 from dexdribbler.utils.vectors import planar_norm
 

@@ -27,7 +27,7 @@ import torch
 import tyro
 
 if TYPE_CHECKING:
-    from dexdribbler.tasks.state import Kinematics
+    from dexdribbler.sim.state import Kinematics
 
 
 @dataclass
@@ -37,7 +37,7 @@ class StepContext:
     Attributes:
         env: the env: its constants (default pose, soft joint limits, contact columns, cfg), the
             commands and the buffers of the step before (last action, targets, joint velocity).
-        s: the state after the physics step (``tasks/state.py``; a ``Snapshot`` for reward
+        s: the state after the physics step (``sim/state.py``; a ``Snapshot`` for reward
             terms, ``Kinematics`` at least for observation terms).
         feet_idx: (N, feet) the feet's gait indices of this step.
         actions: (N, joints) this step's clipped actions (reward terms only).

@@ -1,18 +1,19 @@
-"""One float32 snapshot of the world per step, in named frames.
+"""The one way to read the world: a batched snapshot in named frames (``World.snapshot``).
 
 ``_w`` world frame, ``_b`` body frame, ``_yaw`` yaw frame (world rotated by the heading,
-origin at the base). Reward, observation and guidance terms read these fields only.
+origin at the base). Reward, observation and guidance terms, the benchmarks, the evaluation,
+the viewer and the perception pipeline read these fields only. The fields are computed by
+one pure function (:func:`snapshot_fields`, which the env may compile) from the backend's
+arrays (``World.snapshot_inputs``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-import numpy as np
 import torch
 
 from dexdribbler.sim.scene import SceneIndex
-from dexdribbler.sim.world import World
 from dexdribbler.utils.rotations import quat_rotate_inverse, rotate_yaw_inverse, yaw_from_quat
 from dexdribbler.utils.vectors import vector_norms
 
@@ -58,32 +59,6 @@ class Snapshot(Kinematics):
             getattr(self, f.name)[ids] = getattr(rows, f.name)
 
 
-def read_snapshot(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Snapshot:
-    """Copy the world's state (of ``env_ids``, default all) into a float32 snapshot."""
-    return Snapshot(**snapshot_fields(*snapshot_inputs(world, device, env_ids)))
-
-
-def read_kinematics(world: World, device: torch.device, env_ids: torch.Tensor | None = None) -> Kinematics:
-    """The kinematic fields only (qpos and qvel): what envs just reset need, whose sensors still
-    hold the last physics step's readings."""
-    return Kinematics(**snapshot_fields(*snapshot_inputs(world, device, env_ids, sensors=False)))
-
-
-def snapshot_inputs(
-    world: World, device: torch.device, env_ids: torch.Tensor | None = None, sensors: bool = True
-) -> tuple:
-    """The arguments of :func:`snapshot_fields` for the rows ``env_ids`` (default all): the
-    backend's arrays, the envs' origin offsets and the terrain height under the base."""
-    backend = world.backend
-    rows = slice(None) if env_ids is None else env_ids.cpu()
-    offset = world.origin_offset_w if env_ids is None else world.origin_offset_w[np.asarray(rows)]
-    offset_t = torch.from_numpy(offset).to(device=device, dtype=torch.float32) if offset.any() else None
-    ground = None if world.terrain_is_flat else world.ground_height_at_base.to(device=device, dtype=torch.float32)[rows]
-    readings = backend.sensordata[rows, -1] if sensors else None
-    gravity_w = world.gravity_direction_w
-    return (backend.qpos[rows], backend.qvel[rows], readings, offset_t, ground, gravity_w, world.index, device)
-
-
 def snapshot_fields(
     qpos: torch.Tensor,
     qvel: torch.Tensor,
@@ -93,15 +68,18 @@ def snapshot_fields(
     gravity_direction_w: torch.Tensor,
     idx: SceneIndex,
     device: torch.device,
+    dtype: torch.dtype = torch.float32,
 ) -> dict[str, torch.Tensor]:
     """The fields of :class:`Snapshot` (with sensor ``readings``) or of :class:`Kinematics`
-    (without), float32, from the backend's qpos, qvel and last sensor readings (float64, (n, .)),
-    the envs' origin offsets (m, or None where all are zero) and the terrain height under the
-    base (None on flat ground). Pure tensor math (the env may compile it); every body-frame
-    vector is rotated by one batched quaternion product.
+    (without) in ``dtype`` (float32 for the task; float64 keeps the engine's precision), from
+    the backend's qpos, qvel and last sensor readings (float64, (n, .)), the envs' origin
+    offsets (m, or None where all are zero) and the terrain height under the base (None on
+    flat ground). Pure tensor math (the env may compile it); every body-frame vector is
+    rotated by one batched quaternion product. Always a copy: no field aliases the engine's
+    state (``copy=True`` costs nothing where the dtype changes).
     """
-    qpos = qpos.to(device=device, dtype=torch.float32)
-    qvel = qvel.to(device=device, dtype=torch.float32)
+    qpos = qpos.to(device=device, dtype=dtype, copy=True)
+    qvel = qvel.to(device=device, dtype=dtype, copy=True)
     n = qpos.shape[0]
 
     def pos(t: torch.Tensor) -> torch.Tensor:
@@ -112,10 +90,10 @@ def snapshot_fields(
     base_vel = qvel[:, idx.base_qvel][:, :3]
     ball_pos = pos(qpos[:, idx.ball_qpos][:, :3])
     ball_vel = qvel[:, idx.ball_qvel][:, :3]
-    gravity_w = gravity_direction_w.to(device=device, dtype=torch.float32).expand(n, 3)
+    gravity_w = gravity_direction_w.to(device=device, dtype=dtype).expand(n, 3)
     world_vectors = [base_vel, gravity_w, ball_pos - base_pos, ball_vel]
     if readings is not None:
-        readings = readings.to(device=device, dtype=torch.float32)
+        readings = readings.to(device=device, dtype=dtype, copy=True)
         world_vectors += [pos(readings[:, idx.reference_pos]) - base_pos, readings[:, idx.reference_vel]]
     # v_b = R^T v_w for all vectors in one quaternion rotation (faster than bmm on CPU)
     body = quat_rotate_inverse(quat[:, None, :].expand(-1, len(world_vectors), -1), torch.stack(world_vectors, dim=1))
