@@ -35,14 +35,14 @@ S, T, L, G = "src/dexdribbler/sim/", "src/dexdribbler/tasks/", "src/dexdribbler/
 P, E = "src/dexdribbler/perception/", "src/dexdribbler/eval/"
 FAULTS = (
     # frames
-    Fault("frame_unrotated", T + "state.py", '"base_lin_vel_b": body[:, 0],', '"base_lin_vel_b": base_vel,',
+    Fault("frame_unrotated", S + "state.py", '"base_lin_vel_b": body[:, 0],', '"base_lin_vel_b": base_vel,',
           ("tests/tasks/test_wiring.py",)),
-    Fault("ball_frame_unrotated", T + "state.py", '"ball_vel_b": body[:, 3],', '"ball_vel_b": ball_vel,',
+    Fault("ball_frame_unrotated", S + "state.py", '"ball_vel_b": body[:, 3],', '"ball_vel_b": ball_vel,',
           ("tests/tasks/test_wiring.py",)),
     Fault("yaw_sign", T + "locomotion.py", "return torch.stack([c * vx + s * vy, -s * vx + c * vy], dim=-1)",
           "return torch.stack([c * vx - s * vy, s * vx + c * vy], dim=-1)", ("tests/tasks/test_locomotion.py",)),
     # terminations
-    Fault("termination_cause_dropped", T + "env.py",
+    Fault("termination_cause_dropped", T + "dribbling.py",
           '"ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),',
           '"ball_too_fast": torch.zeros_like(unstable),', ("tests/tasks/test_wiring.py",)),
     Fault("ball_speed_one_sided", T + "terminations.py", "return (ball_vel_w[:, :2].abs() > max_speed_mps).any(dim=-1)",
@@ -54,8 +54,8 @@ FAULTS = (
     # observation noise and groups
     Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s",',
           'ObsTerm("joint_vel", 12, 0.05, 0.0, "rad/s",', ("tests/tasks/test_wiring.py",)),
-    Fault("noise_in_critic", T + "env.py", "critic = torch.cat([clean, concat(self._critic_privileged, ctx)]",
-          "critic = torch.cat([noisy, concat(self._critic_privileged, ctx)]", ("tests/tasks/test_wiring.py",)),
+    Fault("noise_in_critic", T + "observation_groups.py", "critic = torch.cat([clean, concat(self.privileged, ctx)]",
+          "critic = torch.cat([noisy, concat(self.privileged, ctx)]", ("tests/tasks/test_wiring.py",)),
     Fault("ball_lag_ignored", T + "env.py", "lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])",
           "lagged = ball_pos_in_body(self.ball_history_b[:, 0, :3])", ("tests/tasks/test_env.py",)),
     # PPO and the estimator
@@ -167,7 +167,7 @@ FAULTS = (
           'state = torch.load(path, map_location="cpu", weights_only=True)',
           'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/perception/test_detector.py",)),
     # dribbling-stage training options
-    Fault("ball_contact_rule_ignored", T + "env.py",
+    Fault("ball_contact_rule_ignored", T + "dribbling.py",
           "ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force",
           "ending = body_force", ("tests/tasks/test_wiring.py",)),
     Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
@@ -178,7 +178,7 @@ FAULTS = (
           "return vec_w - w * t + torch.cross(xyz, t, dim=-1)",
           "return vec_w + w * t + torch.cross(xyz, t, dim=-1)",
           ("tests/sim/test_world.py", "tests/tasks/test_state.py")),
-    Fault("audit_ball_spin_sign", S + "world.py", "qvel[:, v + 3] = -qvel[:, v + 1] / radius_m",
+    Fault("audit_ball_spin_sign", S + "ball.py", "qvel[:, v + 3] = -qvel[:, v + 1] / radius_m",
           "qvel[:, v + 3] = qvel[:, v + 1] / radius_m", ("tests/sim/test_world.py", "tests/sim/test_physics.py")),
     Fault("audit_state_first_substep", S + "cpu_backend.py", "np.copyto(self._state, self._out_state[:, -1])",
           "np.copyto(self._state, self._out_state[:, 0])", ("tests/sim/test_world.py", "tests/sim/test_physics.py")),
@@ -186,12 +186,12 @@ FAULTS = (
           "kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_damping_scale[env_ids]",
           "kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_stiffness_scale[env_ids]",
           ("tests/sim/test_randomization.py", "tests/sim/test_physics.py")),
-    Fault("audit_contact_damping_halved", S + "randomization.py",
+    Fault("audit_contact_damping_halved", S + "restitution.py",
           "return np.stack([-k, -2.0 * zeta / timeconst_s], axis=-1)",
           "return np.stack([-k, -zeta / timeconst_s], axis=-1)",
           ("tests/sim/test_randomization.py", "tests/sim/test_physics.py")),
     # tasks
-    Fault("audit_foot_xy_yaw_turned_back", T + "state.py",
+    Fault("audit_foot_xy_yaw_turned_back", S + "state.py",
           '"foot_xy_yaw": rotate_yaw_inverse(yaw, foot_pos[..., :2] - base_pos[:, None, :2]),',
           '"foot_xy_yaw": rotate_yaw_inverse(-yaw, foot_pos[..., :2] - base_pos[:, None, :2]),',
           ("tests/tasks/test_state.py", "tests/tasks/test_wiring.py")),

@@ -48,8 +48,7 @@ def main() -> None:
         whole = time.perf_counter() - start
         task_totals = dict(env.timers.seconds)  # the raw loop below is not timed by them
         # as bench sim: the backend's step with the actuator targets of the same actions, cycled
-        clip = env.cfg.actions.clip
-        controls = [env.world.actuator_targets(env.joint_targets(a.clamp(-clip, clip))) for a in actions]
+        controls = [env.world.actuator_targets(env.action.targets(env.action.clip(a))) for a in actions]
         start = time.perf_counter()
         for i in range(args.steps):
             env.world.backend.step(controls[i % 8], env.world.cfg.physics.substeps)

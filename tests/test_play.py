@@ -38,7 +38,7 @@ def test_scripted_policies() -> None:
     assert torch.equal(scripted_policy("zero", env)(obs), torch.zeros(3, 12))
     stand = scripted_policy("stand", env)(obs)
     calibration = torch.as_tensor(env.world.randomizer.params.joint_calibration_rad, dtype=torch.float32)
-    torch.testing.assert_close(stand * env.action_scale, -calibration)
+    torch.testing.assert_close(stand * env.action.scale, -calibration)
     random = scripted_policy("random", env, seed=1)(obs)
     assert random.abs().max() <= 1.0 and random.std() > 0.3
     with pytest.raises(ValueError, match="unknown scripted policy 'dance'"):

@@ -29,7 +29,7 @@ def scripted_policy(name: str, env: DribbleEnv, seed: int = 0) -> Policy:
 
         def stand(obs: TensorDict) -> torch.Tensor:
             offset = torch.as_tensor(env.world.dr_params.joint_calibration_rad, dtype=torch.float32)
-            return (-offset / env.action_scale.cpu()).to(env.device)
+            return (-offset / env.action.scale.cpu()).to(env.device)
 
         return stand
     if name == "random":

@@ -7,7 +7,9 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_to_dampratio
+from dexdribbler.sim.dr_params import DRParams
+from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.sim.restitution import restitution_to_dampratio
 from dexdribbler.sim.world import World, WorldCfg
 from tests.sim.helpers import quiet_world, stand, state
 

@@ -12,6 +12,7 @@ from rsl_rl.env import VecEnv
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.actions import ActionCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
 from dexdribbler.tasks.env import DribbleEnv
 
@@ -84,9 +85,11 @@ def test_action_lag_of_one_step() -> None:
     env.step(torch.zeros(2, 12))
     default = env.default_joint_pos.double()
     torch.testing.assert_close(sent[0][0], default)  # the first action is not applied yet
-    expected = (default + env.action_scale.double()).clamp(env.joint_low.double(), env.joint_high.double())
+    expected = (default + env.action.scale.double()).clamp(
+        env.action.joint_low.double(), env.action.joint_high.double()
+    )
     torch.testing.assert_close(sent[1][0], expected)
-    assert env.action_scale[0].item() == pytest.approx(0.25) and env.action_scale[1].item() == 0.5
+    assert env.action.scale[0].item() == pytest.approx(0.25) and env.action.scale[1].item() == 0.5
 
 
 def test_ball_observation_is_two_steps_old_and_follows_frame_arrivals() -> None:
@@ -171,8 +174,8 @@ def test_same_seed_same_rollout() -> None:
 
 
 def test_config_errors_name_the_value() -> None:
-    with pytest.raises(ValueError, match="action_lag_steps must be 0 or 1, got 3"):
-        ObservationCfg(action_lag_steps=3)
+    with pytest.raises(ValueError, match=r"--actions\.lag-steps must be 0 or 1, got 3"):
+        ActionCfg(lag_steps=3)
     with pytest.raises(ValueError, match="episode_length_s must be > 0"):
         dataclasses.replace(DribbleEnvCfg(), episode_length_s=0.0)
 
@@ -219,7 +222,7 @@ def test_cached_dr_parameters_follow_every_resample() -> None:
         if step == 4:
             dr.sample(np.array([3]), ("ball_drag",))  # an interval resample of one field
         full = torch.from_numpy(dr.params.privileged(dr.cfg, dr.drag_range)).float()
-        torch.testing.assert_close(env._dr_params(), full)
+        torch.testing.assert_close(env.privileged.read(), full)
 
 
 def test_guidance_state_is_empty_before_the_first_step() -> None:

@@ -38,9 +38,9 @@ class DeployablePolicy(nn.Module):
         self.step_obs_dim = actor.step_obs_dim
         self.deterministic_output = actor.distribution.as_deterministic_output_module()  # type: ignore[union-attr]
         self.register_buffer("default", env.default_joint_pos.cpu().clone())
-        self.register_buffer("scale", env.action_scale.cpu().clone())
-        self.register_buffer("low", env.joint_low.cpu().clone())
-        self.register_buffer("high", env.joint_high.cpu().clone())
+        self.register_buffer("scale", env.action.scale.cpu().clone())
+        self.register_buffer("low", env.action.joint_low.cpu().clone())
+        self.register_buffer("high", env.action.joint_high.cpu().clone())
         self.input_size = actor.obs_dim
 
     def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -65,16 +65,16 @@ def policy_metadata(env: DribbleEnv, method: str) -> dict[str, str]:
         "estimate_layout": [(n, sl.start, sl.stop) for n, sl in layout["estimator"]],
         "joint_names": list(robot.joint_names),
         "default_joint_pos_rad": list(robot.default_joint_pos_rad),
-        "action_scale": env.action_scale.tolist(),
+        "action_scale": env.action.scale.tolist(),
         "kp_nm_per_rad": list(robot.kp_nm_per_rad),
         "kd_nms_per_rad": list(robot.kd_nms_per_rad),
         "torque_limit_nm": list(robot.torque_limit_nm),
         "control_rate_hz": 1.0 / env.dt_s,
-        "action_lag_steps": env.cfg.observations.action_lag_steps,
+        "action_lag_steps": env.cfg.actions.lag_steps,
         "observation_clip": env.cfg.observations.clip,
         "observation_scale": env.obs_scale.tolist(),
-        "joint_low_rad": env.joint_low.tolist(),
-        "joint_high_rad": env.joint_high.tolist(),
+        "joint_low_rad": env.action.joint_low.tolist(),
+        "joint_high_rad": env.action.joint_high.tolist(),
         "gait": {
             "frequency_hz": env.cfg.gait.frequency_hz,
             "duration": env.cfg.gait.duration,

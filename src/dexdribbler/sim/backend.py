@@ -142,3 +142,15 @@ def make_backend(
 
         return WarpBackend(model, num_envs, WarpCfg(device=device or "cuda"))
     raise ValueError(f"unknown backend {name!r}; available: {list(BACKENDS)}")
+
+
+def host(tensor: torch.Tensor) -> np.ndarray:
+    """A numpy view (CPU) or copy (GPU) of a backend tensor, in float64."""
+    return tensor.detach().cpu().numpy().astype(np.float64, copy=False)
+
+
+def host_rows(tensor: torch.Tensor, ids: np.ndarray) -> np.ndarray:
+    """A float64 numpy copy of rows ``ids`` of a backend tensor (only those rows leave a GPU)."""
+    if tensor.device.type == "cpu":
+        return tensor.numpy()[ids].astype(np.float64)
+    return host(tensor[torch.as_tensor(ids, device=tensor.device)])

@@ -78,3 +78,11 @@ def add_ball(worldbody: ET.Element, cfg: BallCfg) -> None:
         conaffinity="1",
         rgba="0.95 0.95 0.95 1",
     )
+
+
+def set_rolling(qvel: np.ndarray, v: int, vel_xy: np.ndarray, radius_m: float) -> None:
+    """Ball velocity ``vel_xy`` (n, 2) at free-joint dof offset ``v``, rolling without slipping:
+    omega = z x v / r."""
+    qvel[:, v : v + 2] = vel_xy
+    qvel[:, v + 3] = -qvel[:, v + 1] / radius_m
+    qvel[:, v + 4] = qvel[:, v] / radius_m

@@ -2,27 +2,15 @@
 
 Paper, Sec. "Training Phase in Simulator", DR table; intervals where the paper is silent
 follow the released code (see ``docs/simulation.md``). Sampled values live in
-:class:`DRParams` (numpy arrays, one row per env) so that the task's privileged state and
+:class:`~dexdribbler.sim.dr_params.DRParams` (numpy arrays, one row per env) so that the task's privileged state and
 the estimator can read them; :func:`apply_params` writes them into the backend's per-env
 models.
 
-Restitution (see also ``sim/restitution.py``, which decides when a contact carries it). A
-MuJoCo contact is a spring-damper; with the direct form
-``solref = (-k, -b)`` its stiffness and damping are set independently. A linear
-spring-damper released at contact separates with restitution e = exp(-zeta pi / sqrt(1 -
-zeta^2)), zeta = b / (2 sqrt(k)), so zeta(e) = -ln e / sqrt(pi^2 + ln^2 e); e = 0 gives
-zeta = 1 (critically damped, no bounce). The stiffness stays that of MuJoCo's default
-contact (k = 1 / tc^2, tc = ``restitution_timeconst_s``) and only the damping b = 2 zeta / tc
-carries the restitution. (Changing zeta in MuJoCo's default ``(tc, zeta)`` form would
-instead scale the stiffness by 1 / zeta^2 and make bouncy contacts explode.) A passive
-contact cannot return more energy than it took: sampled values above ``max_restitution``
-(the paper's range goes to 2.0) are clipped there for the physics; the privileged state
-reports the sampled value.
+Restitution: ``sim/restitution.py`` (sampled e -> contact damping; when a contact carries it).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -30,10 +18,9 @@ import torch
 
 from dexdribbler.sim.backend import Backend
 from dexdribbler.sim.ball import BallCfg, drag_damping, inertia_ratio
+from dexdribbler.sim.dr_params import DRParams, Range
 from dexdribbler.sim.robots import RobotSpec
 from dexdribbler.sim.scene import SceneIndex
-
-Range = tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -144,92 +131,6 @@ NOMINAL = {
     "camera_frame_rate": 1.0,
 }
 """Values used when randomisation is disabled."""
-
-
-@dataclass
-class DRParams:
-    """Sampled parameters, one row per env (numpy float64).
-
-    Every field is a column block (a view) of one (N, P) matrix, :attr:`matrix`, in field
-    order: a reset writes all of them in one assignment and the privileged block is one slice.
-    Edit values in place (``params.ball_drag[:] = ...``), never rebind a field.
-    """
-
-    motor_stiffness_scale: np.ndarray  # (N, joints)
-    motor_damping_scale: np.ndarray  # (N, joints)
-    joint_calibration_rad: np.ndarray  # (N, joints)
-    payload_kg: np.ndarray  # (N, 1)
-    com_displacement_m: np.ndarray  # (N, 3)
-    foot_friction: np.ndarray  # (N, feet)
-    foot_restitution: np.ndarray  # (N, feet)
-    ball_mass_kg: np.ndarray  # (N, 1)
-    ball_restitution: np.ndarray  # (N, 1)
-    ball_drag: np.ndarray  # (N, 1)
-    camera_frame_rate: np.ndarray  # (N, 1)
-
-    PRIVILEGED = (
-        "motor_stiffness_scale",
-        "motor_damping_scale",
-        "joint_calibration_rad",
-        "payload_kg",
-        "com_displacement_m",
-        "foot_friction",
-        "foot_restitution",
-        "ball_mass_kg",
-        "ball_restitution",
-        "ball_drag",
-    )
-    """Order of the DR block of the privileged state (released code)."""
-
-    def __post_init__(self) -> None:
-        blocks = [np.asarray(getattr(self, f.name), dtype=np.float64) for f in fields(self)]
-        self.matrix = np.concatenate([b.reshape(len(b), -1) for b in blocks], axis=1)
-        """(N, P) every parameter, fields in order; the fields are views of it."""
-        self.columns: dict[str, slice] = {}
-        start = 0
-        for f, block in zip(fields(self), blocks, strict=True):
-            width = block.reshape(len(block), -1).shape[1]
-            self.columns[f.name] = slice(start, start + width)
-            setattr(self, f.name, self.matrix[:, start : start + width])
-            start += width
-        if list(self.columns)[: len(self.PRIVILEGED)] != list(self.PRIVILEGED):  # pragma: no cover
-            raise TypeError("the privileged fields must come first, in field order")
-        self._privileged = slice(0, self.columns[self.PRIVILEGED[-1]].stop)
-        self._normalisation: dict[tuple[DomainRandCfg, Range], tuple[np.ndarray, np.ndarray]] = {}
-
-    def layout(self) -> list[tuple[str, int]]:
-        """(name, width) of each privileged block."""
-        return [(name, getattr(self, name).shape[1]) for name in self.PRIVILEGED]
-
-    def privileged(self, cfg: DomainRandCfg, drag_range: Range, rows: np.ndarray | None = None) -> np.ndarray:
-        """(N, 51 for Go1), or (len(rows), 51): DR parameters normalised to [0, 1] by their
-        configured ranges, (x - low) / (high - low) (0 for an empty range); the drag is physical."""
-        key = (cfg, tuple(drag_range))
-        norm = self._normalisation.get(key)
-        if norm is None:
-            low, span = [], []
-            for name in self.PRIVILEGED:
-                lo, hi = (0.0, 1.0) if name == "ball_drag" else getattr(cfg, name)  # x - 0 / 1 = x exactly
-                width = getattr(self, name).shape[1]
-                low += [lo] * width
-                span += [hi - lo if hi > lo else np.inf] * width  # (x - lo) / inf = 0
-            norm = self._normalisation[key] = (np.array(low), np.array(span))
-        block = self.matrix[:, self._privileged] if rows is None else self.matrix[rows, self._privileged]
-        return (block - norm[0]) / norm[1]
-
-
-def restitution_solref(e: np.ndarray, timeconst_s: float, max_restitution: float) -> np.ndarray:
-    """Direct-form solref (-k, -b), shape (*e.shape, 2), for restitution ``e``."""
-    zeta = restitution_to_dampratio(e, max_restitution)
-    k = np.full_like(zeta, 1.0 / timeconst_s**2)
-    return np.stack([-k, -2.0 * zeta / timeconst_s], axis=-1)
-
-
-def restitution_to_dampratio(e: np.ndarray, max_restitution: float) -> np.ndarray:
-    """zeta(e) = -ln e / sqrt(pi^2 + ln^2 e), e clipped to max_restitution; e <= 0 gives 1."""
-    e = np.asarray(e, dtype=float)
-    log_e = np.log(np.clip(e, 1e-12, max_restitution))
-    return np.where(e > 0.0, -log_e / np.sqrt(math.pi**2 + log_e**2), 1.0)
 
 
 @dataclass(frozen=True)

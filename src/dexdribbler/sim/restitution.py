@@ -7,7 +7,7 @@ restitution only to impacts faster than a bounce-threshold velocity (legged_gym 
 walk-these-ways: 0.5 m/s): a resting or walking foot does not bounce.
 
 A MuJoCo contact is a spring-damper whose damping sets the restitution at every speed
-(``sim/randomization.py``: e -> damping ratio zeta). An under-damped foot contact held by
+(:func:`restitution_solref`: e -> damping ratio zeta). An under-damped foot contact held by
 the PD joints chatters and skates, the more the lower its friction
 (docs/experiments/2026-12-15-physics.md). So this module switches each foot's and
 the ball's contact damping per control step, as PhysX's threshold does:
@@ -18,16 +18,45 @@ a body approaching the ground faster than the threshold gets the damping of its 
 restitution e_c = min((e_body + e_ground) / 2, e_max) until it leaves contact; otherwise its
 contact is critically damped (e = 0). A drop at 1 m/s rebounds at about e_c times it; a foot
 that lands slower than the threshold, or stands, does not bounce.
+
+From restitution to contact damping. A MuJoCo contact is a spring-damper; with the direct form
+``solref = (-k, -b)`` its stiffness and damping are set independently. A linear
+spring-damper released at contact separates with restitution e = exp(-zeta pi / sqrt(1 -
+zeta^2)), zeta = b / (2 sqrt(k)), so zeta(e) = -ln e / sqrt(pi^2 + ln^2 e); e = 0 gives
+zeta = 1 (critically damped, no bounce). The stiffness stays that of MuJoCo's default
+contact (k = 1 / tc^2, tc = ``restitution_timeconst_s``) and only the damping b = 2 zeta / tc
+carries the restitution. (Changing zeta in MuJoCo's default ``(tc, zeta)`` form would
+instead scale the stiffness by 1 / zeta^2 and make bouncy contacts explode.) A passive
+contact cannot return more energy than it took: sampled values above ``max_restitution``
+(the paper's range goes to 2.0) are clipped there for the physics; the privileged state
+reports the sampled value.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
 
 from dexdribbler.sim.backend import Backend
-from dexdribbler.sim.randomization import DomainRandCfg, DRParams, restitution_solref
+from dexdribbler.sim.dr_params import DRParams
+from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.scene import SceneIndex
+
+
+def restitution_solref(e: np.ndarray, timeconst_s: float, max_restitution: float) -> np.ndarray:
+    """Direct-form solref (-k, -b), shape (*e.shape, 2), for restitution ``e``."""
+    zeta = restitution_to_dampratio(e, max_restitution)
+    k = np.full_like(zeta, 1.0 / timeconst_s**2)
+    return np.stack([-k, -2.0 * zeta / timeconst_s], axis=-1)
+
+
+def restitution_to_dampratio(e: np.ndarray, max_restitution: float) -> np.ndarray:
+    """zeta(e) = -ln e / sqrt(pi^2 + ln^2 e), e clipped to max_restitution; e <= 0 gives 1."""
+    e = np.asarray(e, dtype=float)
+    log_e = np.log(np.clip(e, 1e-12, max_restitution))
+    return np.where(e > 0.0, -log_e / np.sqrt(math.pi**2 + log_e**2), 1.0)
 
 
 def combined_restitution(e_body: np.ndarray, cfg: DomainRandCfg) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+import torch
 
 from dexdribbler.sim.ball import BallCfg, add_ball
 from dexdribbler.sim.robots import RobotSpec
@@ -237,3 +238,25 @@ def index_scene(model: mujoco.MjModel, robot: RobotSpec) -> SceneIndex:
         ball_contact=_sensor_block(model, ["ball_contact"]),
         floor_geom_id=obj(mujoco.mjtObj.mjOBJ_GEOM, "floor"),
     )
+
+
+def foot_signs(model: mujoco.MjModel, index: SceneIndex, robot: RobotSpec) -> np.ndarray:
+    """(feet, 2) float32: (front +1 / rear -1, left +1 / right -1) of each foot site relative to
+    the base at the default pose."""
+    data = mujoco.MjData(model)
+    data.qpos[index.joint_qpos] = robot.default_joint_pos_rad
+    mujoco.mj_kinematics(model, data)
+    base = data.xpos[index.base_body_id]
+    feet = np.array([data.site(s).xpos - base for s in robot.foot_sites])
+    return np.sign(feet[:, :2]).astype(np.float32)
+
+
+def column_selector(index: np.ndarray, device: torch.device) -> slice | torch.Tensor:
+    """Column selector of ``index``: a slice when the columns are evenly spaced and ascending
+    (indexing returns a view), otherwise an index tensor (a gather)."""
+    index = np.asarray(index, dtype=np.int64)
+    steps = np.diff(index)
+    if len(index) and (len(index) == 1 or (steps[0] > 0 and np.all(steps == steps[0]))):
+        step = int(steps[0]) if len(index) > 1 else 1
+        return slice(int(index[0]), int(index[-1]) + 1, step)
+    return torch.as_tensor(index, device=device)

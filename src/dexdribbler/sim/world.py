@@ -18,10 +18,12 @@ import mujoco
 import numpy as np
 import torch
 
-from dexdribbler.sim.backend import Backend, make_backend
-from dexdribbler.sim.ball import BallCfg
-from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer, DRParams, restitution_solref
-from dexdribbler.sim.restitution import BounceSwitch
+from dexdribbler.sim.backend import Backend, host, host_rows, make_backend
+from dexdribbler.sim.ball import BallCfg, set_rolling
+from dexdribbler.sim.dr_params import DRParams
+from dexdribbler.sim.events import apply_interval_events
+from dexdribbler.sim.randomization import DomainRandCfg, DomainRandomizer
+from dexdribbler.sim.restitution import BounceSwitch, restitution_solref
 from dexdribbler.sim.robots import RobotSpec, get_robot
 from dexdribbler.sim.scene import PhysicsCfg, SceneIndex, build_scene_xml, index_scene
 from dexdribbler.sim.state import Kinematics, Snapshot, snapshot_fields
@@ -179,7 +181,7 @@ class World:
 
     def _ground_height_at_base(self) -> torch.Tensor:
         """(N,) terrain height under the base (m), float64."""
-        xy = _host(self.backend.qpos)[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
+        xy = host(self.backend.qpos)[:, self.index.base_qpos.start : self.index.base_qpos.start + 2]
         heights = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
         return torch.from_numpy(heights).to(self.device)
 
@@ -272,14 +274,14 @@ class World:
         )
         c = idx.ball_qpos.start
         qpos[:, c : c + 2] = ball_xy
-        qpos[:, c + 2] = self._ball_rest_height(ball_xy)
+        qpos[:, c + 2] = self.ball_rest_height(ball_xy)
         qpos[:, c + 3 : c + 7] = [1.0, 0.0, 0.0, 0.0]
         v = idx.ball_qvel.start
-        _set_rolling(qvel, v, rng.uniform(-ball.init_speed_range_mps, ball.init_speed_range_mps, size=(n, 2)),
+        set_rolling(qvel, v, rng.uniform(-ball.init_speed_range_mps, ball.init_speed_range_mps, size=(n, 2)),
                      ball.radius_m)  # fmt: skip
         return torch.from_numpy(qpos), torch.from_numpy(qvel)
 
-    def _ball_rest_height(self, ball_xy: np.ndarray) -> np.ndarray:
+    def ball_rest_height(self, ball_xy: np.ndarray) -> np.ndarray:
         """Height (n,) of a ball centre resting just above the terrain at ``ball_xy`` (n, 2)."""
         return self.cfg.ball.radius_m + self.terrain.height_at(ball_xy[:, 0], ball_xy[:, 1]) + 0.005
 
@@ -291,7 +293,7 @@ class World:
         ``speed_mps`` (one value, or one per env); with ``yaw_rad``, first turn the robot (level,
         as after a reset) to that heading. Returns the headings (n, 2) in the world frame."""
         ids = np.asarray(env_ids, dtype=np.int64)
-        qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
+        qpos, qvel = host_rows(self.backend.qpos, ids), host_rows(self.backend.qvel, ids)
         b, c, v = self.index.base_qpos.start, self.index.ball_qpos.start, self.index.ball_qvel.start
         if yaw_rad is not None:
             yaw = np.asarray(yaw_rad, dtype=np.float64)
@@ -299,11 +301,11 @@ class World:
         yaw = yaw_from_quat(torch.from_numpy(qpos[:, b + 3 : b + 7])).numpy()
         heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         qpos[:, c : c + 2] = qpos[:, b : b + 2] + np.asarray(distance_m, dtype=np.float64).reshape(-1, 1) * heading
-        qpos[:, c + 2] = self._ball_rest_height(qpos[:, c : c + 2])
+        qpos[:, c + 2] = self.ball_rest_height(qpos[:, c : c + 2])
         qpos[:, c + 3 : c + 7] = (1.0, 0.0, 0.0, 0.0)  # a free joint's spin is in its body frame: make it the world's
         qvel[:, v : v + 6] = 0.0
-        _set_rolling(qvel, v, np.asarray(speed_mps, dtype=np.float64).reshape(-1, 1) * heading, self.cfg.ball.radius_m)
-        self._modify_state(ids, qpos, qvel)
+        set_rolling(qvel, v, np.asarray(speed_mps, dtype=np.float64).reshape(-1, 1) * heading, self.cfg.ball.radius_m)
+        self.modify_state(ids, qpos, qvel)
         return heading
 
     # ------------------------------------------------------------------ step
@@ -314,7 +316,7 @@ class World:
         Returns the ids of envs that were unstable and have been reset.
         """
         start = time.perf_counter()
-        self._interval_events()
+        apply_interval_events(self)
         expected_time = self.backend.sim_time + self.cfg.physics.substeps * self.cfg.physics.timestep_s
         controls = self.actuator_targets(joint_targets_rad)
         physics_start = time.perf_counter()
@@ -363,7 +365,7 @@ class World:
         if self._offset_t.device.type != "cpu":  # on the CPU the tensor shares the array's memory
             self._offset_t.copy_(torch.from_numpy(self.origin_offset_w))
 
-    def _modify_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def modify_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         t = torch.as_tensor(ids)
         time = self.backend.sim_time[t.to(self.device)].clone()
         self.backend.set_state(t, torch.from_numpy(qpos), torch.from_numpy(qvel), time=time)
@@ -371,92 +373,21 @@ class World:
     def _wrap(self, period: float) -> None:
         """Shift robot and ball back by whole periods once the robot leaves the centre one."""
         b, c = self.index.base_qpos.start, self.index.ball_qpos.start
-        shift = period * np.round(_host(self.backend.qpos[:, b : b + 2]) / period)
+        shift = period * np.round(host(self.backend.qpos[:, b : b + 2]) / period)
         ids = np.flatnonzero(np.any(shift != 0, axis=1))
         if len(ids) == 0:
             return
-        new_qpos = _host_rows(self.backend.qpos, ids)
+        new_qpos = host_rows(self.backend.qpos, ids)
         new_qpos[:, b : b + 2] -= shift[ids]
         new_qpos[:, c : c + 2] -= shift[ids]
         self.origin_offset_w[ids, :2] += shift[ids]
         self._sync_offset()
-        self._modify_state(ids, new_qpos, _host_rows(self.backend.qvel, ids))
-
-    def _periodic(self, interval_s: float, active: np.ndarray) -> np.ndarray:
-        """Mask of envs whose step count is a positive multiple of the interval."""
-        every = max(1, round(interval_s / self.control_dt_s))
-        return active & (self.step_count % every == 0)
-
-    def _interval_events(self) -> None:
-        dr, cfg = self.randomizer, self.cfg.randomization
-        if not cfg.enabled:
-            return
-        active = self.step_count > 0
-        motors = np.flatnonzero(active & (self.step_count % cfg.motor_resample_interval_steps == 0))
-        if len(motors):
-            dr.sample(motors, ("motor_stiffness_scale", "motor_damping_scale", "joint_calibration_rad"))
-            dr.apply_motors(self.backend, motors)
-        drag = np.flatnonzero(self._periodic(cfg.drag_resample_interval_s, active))
-        if len(drag):
-            dr.sample(drag, ("ball_drag",))
-            dr.apply_drag(self.backend, drag)
-        push = self._periodic(cfg.push_interval_s, active)
-        # Poisson events (mean intervals; 0 disables): one draw per env and event
-        rates = np.array([cfg.ball_teleport_interval_s, cfg.ball_perturb_interval_s])
-        prob = np.where(rates > 0, self.control_dt_s / np.where(rates > 0, rates, 1.0), 0.0)
-        teleport, kick = self.rng.random((2, self.num_envs)) < prob[:, None]
-        ids = np.flatnonzero(push | teleport | kick)
-        if len(ids) == 0:
-            return
-        qpos, qvel = _host_rows(self.backend.qpos, ids), _host_rows(self.backend.qvel, ids)
-        b, c, v = self.index.base_qvel.start, self.index.ball_qpos.start, self.index.ball_qvel.start
-        # an event kind without envs this step draws nothing (a draw of size 0 leaves the RNG as it is)
-        rows = push[ids]
-        if rows.any():
-            push_mps = dr.event_magnitude(cfg.robot_push_velocity_mps)
-            qvel[rows, b : b + 2] += _random_planar(self.rng, rows.sum(), push_mps)
-        rows = teleport[ids]
-        if rows.any():
-            qpos[rows, c : c + 2] += _random_planar(self.rng, rows.sum(), dr.event_magnitude(cfg.ball_teleport_m))
-            qpos[rows, c + 2] = np.maximum(qpos[rows, c + 2], self._ball_rest_height(qpos[rows, c : c + 2]))
-        rows = kick[ids]
-        if rows.any():
-            qvel[rows, v : v + 2] += _random_planar(
-                self.rng, rows.sum(), dr.event_magnitude(cfg.ball_perturb_velocity_mps)
-            )
-        self._modify_state(ids, qpos, qvel)
+        self.modify_state(ids, new_qpos, host_rows(self.backend.qvel, ids))
 
     def close(self) -> None:
         self.backend.close()
 
 
-def _host(tensor: torch.Tensor) -> np.ndarray:
-    """A numpy view (CPU) or copy (GPU) of a backend tensor, in float64."""
-    return tensor.detach().cpu().numpy().astype(np.float64, copy=False)
-
-
-def _host_rows(tensor: torch.Tensor, ids: np.ndarray) -> np.ndarray:
-    """A float64 numpy copy of rows ``ids`` of a backend tensor (only those rows leave a GPU)."""
-    if tensor.device.type == "cpu":
-        return tensor.numpy()[ids].astype(np.float64)
-    return _host(tensor[torch.as_tensor(ids, device=tensor.device)])
-
-
 def _level_quat(yaw: np.ndarray) -> np.ndarray:
     """(n, 4) w x y z quaternions of a level body with heading ``yaw`` (n,)."""
     return np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
-
-
-def _set_rolling(qvel: np.ndarray, v: int, vel_xy: np.ndarray, radius_m: float) -> None:
-    """Ball velocity ``vel_xy`` (n, 2) at free-joint dof offset ``v``, rolling without slipping:
-    omega = z x v / r."""
-    qvel[:, v : v + 2] = vel_xy
-    qvel[:, v + 3] = -qvel[:, v + 1] / radius_m
-    qvel[:, v + 4] = qvel[:, v] / radius_m
-
-
-def _random_planar(rng: np.random.Generator, n: int, magnitude: tuple[float, float]) -> np.ndarray:
-    """n planar vectors, uniform direction, magnitude uniform in ``magnitude``."""
-    angle = rng.uniform(-np.pi, np.pi, size=n)
-    size = rng.uniform(*magnitude, size=n)
-    return np.stack([np.cos(angle), np.sin(angle)], axis=1) * size[:, None]

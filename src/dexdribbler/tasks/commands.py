@@ -13,10 +13,14 @@ the world's random robot heading and ball offset. Commands stay uniform in the w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 
 from dexdribbler.utils.vectors import planar_norm
+
+if TYPE_CHECKING:
+    from dexdribbler.sim.world import World
 
 
 @dataclass(frozen=True)
@@ -81,3 +85,25 @@ def sample_commands(n: int, cfg: CommandCfg, generator: torch.Generator, scale: 
     command = scale * (low + (high - low) * torch.rand(n, 2, generator=generator))
     slow = planar_norm(command, keepdim=True) < cfg.zero_below_mps
     return torch.where(slow, torch.zeros_like(command), command)
+
+
+def kickoff(
+    world: World, ids: torch.Tensor, command_w: torch.Tensor, kick: KickoffCfg, generator: torch.Generator
+) -> None:
+    """Kick-offs for a ``kick.fraction`` share of the episodes ``ids`` starting now: the robot
+    faces its first command (within +- ``yaw_noise_rad``), the ball ``ball_distance_m`` ahead,
+    rolling straight ahead at ``ball_speed_fraction`` of the commanded speed."""
+    if kick.fraction <= 0.0:
+        return
+    chosen = torch.rand(len(ids), generator=generator) < kick.fraction
+    if not chosen.any():
+        return
+    m = int(chosen.sum())
+    noise = (2.0 * torch.rand(m, generator=generator) - 1.0) * kick.yaw_noise_rad
+    low, high = kick.ball_distance_m
+    distance = low + (high - low) * torch.rand(m, generator=generator)
+    kick_ids = ids.cpu()[chosen]
+    first_w = command_w[kick_ids.to(command_w.device)].cpu()
+    speed = kick.ball_speed_fraction * planar_norm(first_w)
+    yaw = kickoff_yaw(first_w, noise)
+    world.place_ball_ahead(kick_ids.numpy(), distance.double().numpy(), speed.double().numpy(), yaw.double().numpy())

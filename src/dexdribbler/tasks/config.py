@@ -9,6 +9,7 @@ from dexdribbler.guidance.feedback import GuidanceCfg
 from dexdribbler.guidance.raibert import RaibertCfg
 from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.world import WorldCfg
+from dexdribbler.tasks.actions import ActionCfg
 from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
 from dexdribbler.tasks.dribbling import RewardCfg
 from dexdribbler.tasks.gait import GaitCfg
@@ -24,8 +25,6 @@ class ObservationCfg:
         clip: every observation value is clipped to +-clip.
         noise_level: factor on every term's noise (0 disables noise).
         vision_lag_steps: the ball position the policy sees is this many control steps old.
-        action_lag_steps: 0 or 1; with 1 the joint targets of a step come from the
-            previous policy output (released code).
         estimator_targets: ``full`` (paper: DR parameters, body velocities and height, the
             ball's true relative position and velocity and its position predicted for the
             next two steps) or ``reduced`` (DribbleBot: body velocities, height, ball
@@ -36,31 +35,13 @@ class ObservationCfg:
     clip: float = 5.0
     noise_level: float = 1.0
     vision_lag_steps: int = 2
-    action_lag_steps: int = 1
     estimator_targets: Literal["full", "reduced"] = "full"
 
     def __post_init__(self) -> None:
         if self.history_length < 1:
             raise ValueError(f"history_length must be >= 1, got {self.history_length}")
-        if self.action_lag_steps not in (0, 1):
-            raise ValueError(f"action_lag_steps must be 0 or 1, got {self.action_lag_steps}")
         if self.vision_lag_steps < 0:
             raise ValueError(f"vision_lag_steps must be >= 0, got {self.vision_lag_steps}")
-
-
-@dataclass(frozen=True)
-class ActionCfg:
-    """Action to joint target: q* = q_default + scale a (abduction joints: scale x hip_factor).
-
-    Attributes:
-        scale: rad per unit action (0.5).
-        hip_factor: extra factor on abduction joints (0.5, so 0.25 rad per unit).
-        clip: raw actions are clipped to +-clip before scaling.
-    """
-
-    scale: float = 0.5
-    hip_factor: float = 0.5
-    clip: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -74,7 +55,7 @@ class DribbleEnvCfg:
         kickoff: episodes that start behind the ball, facing the command.
         gait: gait timing reference.
         observations: observation realism and layout.
-        actions: action scaling.
+        actions: action scaling and lag (``tasks/actions.py``).
         rewards: DribbleBot reward set.
         terminations: termination thresholds.
         guidance: feedback controller of the dynamic supervision.

@@ -23,7 +23,9 @@ import torch
 from dexdribbler.guidance.feedback import integrate_relative_velocity, reference_velocity
 from dexdribbler.guidance.raibert import raibert_foot_targets_yaw
 from dexdribbler.guidance.shaping import shape, shaping_factor
+from dexdribbler.sim.state import Snapshot
 from dexdribbler.tasks import rewards as R
+from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms, predict_with_gains
 from dexdribbler.tasks.terms import ObsTerm, StepContext, reward_term, scales_config, without_noise
 from dexdribbler.utils.rotations import rotate_yaw_inverse
@@ -204,7 +206,7 @@ def estimator_terms(targets: str, dr_layout: list[tuple[str, int]]) -> tuple[Obs
         "ball_pos_pred_b",
         6,
         unit="m (t+1, t+2)",
-        get=lambda c: predict_with_gains(c.s.ball_pos_b, c.s.ball_vel_b, c.env.prediction_gains),
+        get=lambda c: predict_with_gains(c.s.ball_pos_b, c.s.ball_vel_b, c.env.privileged.gains),
     )
     return dr_terms(dr_layout) + body_terms() + ball + (predicted,)
 
@@ -240,3 +242,37 @@ def supervise(env, s, reward: torch.Tensor, feet_idx: torch.Tensor) -> tuple[tor
     drawn = {"v_ref_w": v_ref_w, "targets_yaw": targets_yaw, "base_pos_w": s.base_pos_w[:, :2].clone(),
              "yaw": s.yaw.clone()}  # fmt: skip
     return shaped, guidance, drawn
+
+
+def terminations(env, s: Snapshot, unstable: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The failure causes of this step (N,) bool each, by name (timeouts are added after)."""
+    cfg = env.cfg
+    body_force = s.body_contact_force[:, env.termination_idx]
+    ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force
+    return {
+        "illegal_contact": T.illegal_contact(ending, cfg.terminations.contact_force_n),
+        "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
+        "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
+        "unstable": unstable,
+    }
+
+
+def metrics(env, s: Snapshot, stacked: torch.Tensor, guidance: dict) -> dict[str, torch.Tensor]:
+    """Whole-batch figures of this step for the log (inside the compiled math)."""
+    cfg = env.cfg
+    resting = R.dribbling_ball_vel(env.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
+    return {
+        # the task reward over every env step (per s), and what a ball at rest would earn
+        "Metrics/ball_vel_tracking_per_s": stacked[env.tracking_row].mean() / env.dt_s,
+        "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / env.dt_s,
+        "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
+        "Metrics/shaping_factor": guidance["factor"].mean(),
+    }
+
+
+def step_log(env, s: Snapshot) -> dict[str, torch.Tensor]:
+    """Figures of this step for the log, outside the compiled math."""
+    return {
+        "Metrics/ball_vel_error_mps": planar_norm(env.command_w - s.ball_vel_w[:, :2]).mean(),
+        "Metrics/command_speed_mps": planar_norm(env.command_w).mean(),  # what a resting ball's error is
+    }

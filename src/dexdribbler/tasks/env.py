@@ -12,26 +12,25 @@ from __future__ import annotations
 
 import math
 
-import mujoco
-import numpy as np
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from dexdribbler.sim.scene import column_selector, foot_signs
 from dexdribbler.sim.state import Kinematics, Snapshot, snapshot_fields
 from dexdribbler.sim.world import World
 from dexdribbler.tasks import dribbling as D
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
-from dexdribbler.tasks.commands import kickoff_yaw, sample_commands
+from dexdribbler.tasks.actions import JointPositionAction
+from dexdribbler.tasks.commands import kickoff, sample_commands
 from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.gait import advance_gait_index, desired_contact_states, foot_indices
-from dexdribbler.tasks.history import ObservationHistory
-from dexdribbler.tasks.observations import ball_pos_in_body, prediction_gains
-from dexdribbler.tasks.terms import ObsTerm, RewardTable, StepContext, concat, layout, scale_vector, without_noise
+from dexdribbler.tasks.observation_groups import ObservationGroups
+from dexdribbler.tasks.observations import PrivilegedParams, ball_pos_in_body
+from dexdribbler.tasks.terms import ObsTerm, RewardTable, StepContext
 from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
-from dexdribbler.utils.vectors import planar_norm
 
 Tensors = dict[str, torch.Tensor]
 TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
@@ -52,6 +51,12 @@ class DribbleEnv(VecEnv):
     """The reward terms, in row order (scales from :meth:`_reward_scales`)."""
     policy_terms = D.POLICY_TERMS
     """The step observation's blocks, in order."""
+    _causes = D.terminations
+    """(env, snapshot, unstable) -> the failure causes of the step by name, (N,) bool each."""
+    _metrics = D.metrics
+    """(env, snapshot, stacked terms, guidance) -> whole-batch figures of the step (compiled math)."""
+    _step_log = D.step_log
+    """(env, snapshot) -> figures of the step outside the compiled math."""
 
     def __init__(
         self,
@@ -85,32 +90,27 @@ class DribbleEnv(VecEnv):
         self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
         self.command_interval = max(1, round(cfg.commands.resample_interval_s / self.dt_s))
         self.generator = torch.Generator().manual_seed(seed)
-        # observation noise: numpy's PCG64 makes float32 uniforms faster than torch's generator on
-        # the CPU (timeit figures in docs/task.md, throughput)
-        self.noise_rng = np.random.default_rng([seed, 1])
         dev, nj = self.device, self.robot.num_joints
-        self.default_joint_pos = torch.tensor(self.robot.default_joint_pos_rad, device=dev)
-        ranges = torch.tensor(self.robot.joint_range_rad, device=dev)
-        self.joint_low, self.joint_high = ranges[:, 0], ranges[:, 1]
-        mid, half = ranges.mean(dim=1), (ranges[:, 1] - ranges[:, 0]) / 2
+        self.action = JointPositionAction(cfg.actions, self.robot, dev)
+        """The action mapping (``tasks/actions.py``)."""
+        self.default_joint_pos = self.action.default_joint_pos
+        low, high = self.action.joint_low, self.action.joint_high
+        mid, half = (low + high) / 2, (high - low) / 2
         self.soft_low = mid - cfg.rewards.soft_joint_limit * half
         self.soft_high = mid + cfg.rewards.soft_joint_limit * half
-        hips = torch.tensor([n in self.robot.abduction_joints for n in self.robot.joint_names], device=dev)
-        self.action_scale = cfg.actions.scale * torch.where(hips, cfg.actions.hip_factor, 1.0)
-        self.foot_signs = self._foot_signs().to(dev)
+        self.foot_signs = torch.from_numpy(foot_signs(self.world.model, self.world.index, self.robot)).to(dev)
+        """(feet, 2) (front +1 / rear -1, left +1 / right -1) of each foot at the default pose."""
         # contact columns as slices where they are evenly spaced (a view, not a gather, per step)
-        self.penalty_idx = _columns(self.world.index.penalty_contact_idx, dev)
-        self.termination_idx = _columns(self.world.index.termination_contact_idx, dev)
-        self.obs_scale = scale_vector(self.policy_terms, "scale", dev)
+        self.penalty_idx = column_selector(self.world.index.penalty_contact_idx, dev)
+        self.termination_idx = column_selector(self.world.index.termination_contact_idx, dev)
         dr_layout = self.world.dr_params.layout()
-        critic = self.critic_terms(dr_layout)
-        if critic[: len(self.policy_terms)] != without_noise(self.policy_terms):
-            raise ValueError("the critic group must start with the policy step without noise")
-        self._critic_privileged = critic[len(self.policy_terms) :]
-        self._estimator = self.estimator_terms(dr_layout)
-        self.obs_noise = scale_vector(self.policy_terms, "noise", dev) * cfg.observations.noise_level
-        self._obs_noise_span = 2.0 * self.obs_noise  # uniform noise in [-n, n] = u 2n - n
-        self.step_obs_dim = self.obs_scale.numel()
+        self.observations = ObservationGroups(
+            self.policy_terms, self.critic_terms(dr_layout), self.estimator_terms(dr_layout), cfg.observations,
+            num_envs, seed, dev,
+        )  # fmt: skip
+        """The observation groups (``tasks/observation_groups.py``)."""
+        self.obs_scale, self.step_obs_dim = self.observations.scale, self.observations.step_obs_dim
+        self.observation_history, self.noise_rng = self.observations.history, self.observations.noise_rng
         n = num_envs
         z = lambda *shape: torch.zeros(*shape, device=dev)  # noqa: E731
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
@@ -127,7 +127,6 @@ class DribbleEnv(VecEnv):
         """(N, lag + 1, 6) the ball's position and velocity (body frame) of the last lag + 1 steps, newest first."""
         self.ball_observed_b = z(n, 3)
         """(N, 3) the ball position the policy sees: the lagged one of the last camera frame, z = 0."""
-        self.observation_history = ObservationHistory(n, cfg.observations.history_length, self.step_obs_dim, dev)
         self.frame_rate = z(n)
         self.command_scale = 1.0
         """Factor on the command ranges of new commands (a command curriculum sets it; 1: the full ranges)."""
@@ -136,14 +135,13 @@ class DribbleEnv(VecEnv):
             self.reward_terms, self._reward_scales(), self.dt_s, dev, always=(self.tracking_term,)
         )
         """The computed reward terms (scale not 0) and their weights."""
-        self._tracking_row = self.reward_table.row(self.tracking_term)
+        self.tracking_row = self.reward_table.row(self.tracking_term)
+        """The row of :attr:`tracking_term` among the stacked terms."""
         self.episode_sums = z(len(self.reward_table.names) + 2, n)  # term-major: computed terms, unshaped, shaped
         self.extras: dict[str, object] = {}
         self._latest: dict[str, torch.Tensor] = {}
-        self._dr_cache_version = -1
-        self._dr_cache = torch.zeros(0)
-        self.prediction_gains = torch.zeros(0)
-        """(N, 2) the ball prediction gains of each env's drag (``observations.prediction_gains``)."""
+        self.privileged = PrivilegedParams(self.world, self.dt_s, dev)
+        """The DR parameters as the privileged observation, with the ball prediction gains of each env's drag."""
         self._after_physics_math = MaybeCompiled(self._after_physics, compile_math, "DribbleEnv._after_physics")
         self.reset_all()
 
@@ -163,16 +161,6 @@ class DribbleEnv(VecEnv):
         return D.estimator_terms(self.cfg.observations.estimator_targets, dr_layout)
 
     # ------------------------------------------------------------------ setup helpers
-    def _foot_signs(self) -> torch.Tensor:
-        """(feet, 2): (front +1 / rear -1, left +1 / right -1) from the default pose."""
-        model = self.world.model
-        data = mujoco.MjData(model)
-        data.qpos[self.world.index.joint_qpos] = self.robot.default_joint_pos_rad
-        mujoco.mj_kinematics(model, data)
-        base = data.xpos[self.world.index.base_body_id]
-        feet = np.array([data.site(s).xpos - base for s in self.robot.foot_sites])
-        return torch.tensor(np.sign(feet[:, :2]), dtype=torch.float32)
-
     @property
     def math_compiled(self) -> bool:
         """Whether the per-step math runs compiled (asked for, and no function fell back to eager)."""
@@ -195,9 +183,8 @@ class DribbleEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg
-        actions = actions.to(self.device, torch.float32).clamp(-cfg.actions.clip, cfg.actions.clip)
-        applied = self.last_action if cfg.observations.action_lag_steps else actions
-        target = self.joint_targets(applied)
+        actions = self.action.clip(actions)
+        target = self.action.targets(self.last_action if cfg.actions.lag_steps else actions)
         unstable_np = self.world.step(target.to(self.world.device, torch.float64))
         self.episode_length_buf += 1
         unstable = self._none_unstable
@@ -273,37 +260,6 @@ class DribbleEnv(VecEnv):
         metrics = self._metrics(s, stacked, guidance)
         return values, feet_idx, reward, failed | causes["time_out"], causes, metrics
 
-    def _causes(self, s: Snapshot, unstable: torch.Tensor) -> Tensors:
-        """The failure causes of this step (N,) bool each, by name (timeouts are added after)."""
-        cfg = self.cfg
-        body_force = s.body_contact_force[:, self.termination_idx]
-        ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force
-        return {
-            "illegal_contact": T.illegal_contact(ending, cfg.terminations.contact_force_n),
-            "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
-            "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
-            "unstable": unstable,
-        }
-
-    def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
-        """Whole-batch figures of this step for the log (inside the compiled math)."""
-        cfg = self.cfg
-        resting = R.dribbling_ball_vel(self.command_w, torch.zeros_like(s.ball_vel_w), cfg.rewards.ball_vel_sigma)
-        return {
-            # the task reward over every env step (per s), and what a ball at rest would earn
-            "Metrics/ball_vel_tracking_per_s": stacked[self._tracking_row].mean() / self.dt_s,
-            "Metrics/ball_vel_tracking_resting_per_s": resting.mean() / self.dt_s,
-            "Metrics/guidance_vel_error_mps": guidance["vel_error"].mean(),
-            "Metrics/shaping_factor": guidance["factor"].mean(),
-        }
-
-    def _step_log(self, s: Snapshot) -> Tensors:
-        """Figures of this step for the log, outside the compiled math."""
-        return {
-            "Metrics/ball_vel_error_mps": planar_norm(self.command_w - s.ball_vel_w[:, :2]).mean(),
-            "Metrics/command_speed_mps": planar_norm(self.command_w).mean(),  # what a resting ball's error is
-        }
-
     def _resample_commands(self, ids: torch.Tensor) -> None:
         """New commands for ``ids`` (every ``commands.resample_interval_s`` and at episode starts)."""
         commands = sample_commands(len(ids), self.cfg.commands, self.generator, self.command_scale)
@@ -316,11 +272,6 @@ class DribbleEnv(VecEnv):
         self.episode_length_buf.copy_(
             torch.randint(0, self.max_episode_length, (self.num_envs,), generator=self.generator).to(self.device)
         )
-
-    def joint_targets(self, clipped_actions: torch.Tensor) -> torch.Tensor:
-        """q* = q_default + s a (s 0.5, hips 0.25), clipped to the joint ranges, (N, joints); the
-        actions already clipped to +-``actions.clip``."""
-        return (self.default_joint_pos + self.action_scale * clipped_actions).clamp(self.joint_low, self.joint_high)
 
     # ------------------------------------------------------------------ rewards and guidance
     def _reward(
@@ -347,12 +298,6 @@ class DribbleEnv(VecEnv):
         lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
         self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
 
-    def _step_observation(self, s: Kinematics, feet_idx: torch.Tensor | None = None) -> torch.Tensor:
-        """The step observation (:attr:`policy_terms`), scaled; ``feet_idx``: the feet's gait
-        indices of this step when the caller has them."""
-        feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
-        return concat(self.policy_terms, StepContext(self, s, feet_idx)) * self.obs_scale
-
     def observe_command(self) -> None:
         """Write the current command into the newest step of the policy history (an experiment
         or a viewer that sets ``command_w`` between steps: the env wrote the previous one)."""
@@ -360,22 +305,6 @@ class DribbleEnv(VecEnv):
         columns = slice(self.step_obs_dim - 2, self.step_obs_dim)
         command_yaw = rotate_yaw_inverse(yaw, self.command_w) * self.obs_scale[columns]
         self.observation_history.set_latest(columns, command_yaw)
-
-    def _dr_params(self) -> torch.Tensor:
-        """(N, 51) DR parameters, normalised (the drag, last, physical): the randomiser's float32
-        array (on the CPU a view of it; elsewhere a copy whose changed rows are refreshed), with
-        the ball prediction gains of the drag for only the rows that changed since the last call."""
-        dr = self.world.randomizer
-        if self._dr_cache_version < 0:
-            self._dr_cache = torch.from_numpy(dr.privileged_f32).to(self.device)
-            self.prediction_gains = prediction_gains(self._dr_cache[:, -1], self.dt_s)
-        elif self._dr_cache_version != dr.version:
-            rows = torch.from_numpy(np.flatnonzero(dr.row_version > self._dr_cache_version)).to(self.device)
-            if self.device.type != "cpu":
-                self._dr_cache[rows] = torch.from_numpy(dr.privileged_f32[rows.cpu().numpy()]).to(self.device)
-            self.prediction_gains[rows] = prediction_gains(self._dr_cache[rows, -1], self.dt_s)
-        self._dr_cache_version = dr.version
-        return self._dr_cache
 
     def _observations(
         self,
@@ -387,57 +316,16 @@ class DribbleEnv(VecEnv):
         """The observation groups; ``started``: the envs whose episodes start now (default:
         those at episode step 0), whose history is filled with this observation."""
         feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
-        uniform = torch.from_numpy(self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32))
-        params = self._dr_params()
-        noisy, critic, estimator = self._observation_groups(s, feet_idx, uniform.to(self.device), params)
-        if add_to_history:
-            self.observation_history.push(noisy)
-        with self.timers.section("ObservationHistory.fill (episode starts)"):
-            self.observation_history.fill(noisy, self.episode_length_buf == 0 if started is None else started)
-        return TensorDict(
-            {
-                "policy": self.observation_history.flat(),
-                "critic": critic,
-                "estimator": estimator,
-            },
-            batch_size=[self.num_envs],
-            device=self.device,
-        )
-
-    def _observation_groups(
-        self, s: Kinematics, feet_idx: torch.Tensor, uniform: torch.Tensor, params: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(noisy step observation, critic, estimator targets), clipped; ``uniform``: U[0, 1) per
-        value of the step observation, the noise in [-n, n]: clean + (2 u - 1) n = (clean - n) + u 2n."""
-        clip = self.cfg.observations.clip
-        ctx = StepContext(self, s, feet_idx, params=params)
-        clean = concat(self.policy_terms, ctx) * self.obs_scale
-        noisy = torch.addcmul(clean - self.obs_noise, uniform, self._obs_noise_span).clamp_(-clip, clip)
-        critic = torch.cat([clean, concat(self._critic_privileged, ctx)], dim=-1).clamp_(-clip, clip)
-        return noisy, critic, concat(self._estimator, ctx)
+        ctx = StepContext(self, s, feet_idx, params=self.privileged.read())
+        started = self.episode_length_buf == 0 if started is None else started
+        return self.observations.compute(ctx, add_to_history, started)
 
     # ------------------------------------------------------------------ resets
     def _start_episodes(self, ids: torch.Tensor) -> None:
         """First commands of new episodes, and the kick-offs among them (``tasks/commands.py``)."""
-        cfg, n = self.cfg, len(ids)
+        cfg = self.cfg
         self._resample_commands(ids)
-        kick = cfg.kickoff
-        if kick.fraction <= 0.0:
-            return
-        chosen = torch.rand(n, generator=self.generator) < kick.fraction
-        if not chosen.any():
-            return
-        m = int(chosen.sum())
-        noise = (2.0 * torch.rand(m, generator=self.generator) - 1.0) * kick.yaw_noise_rad
-        low, high = kick.ball_distance_m
-        distance = low + (high - low) * torch.rand(m, generator=self.generator)
-        kick_ids = ids.cpu()[chosen]
-        command_w = self.command_w[kick_ids.to(self.device)].cpu()
-        speed = kick.ball_speed_fraction * planar_norm(command_w)
-        yaw = kickoff_yaw(command_w, noise)
-        self.world.place_ball_ahead(
-            kick_ids.numpy(), distance.double().numpy(), speed.double().numpy(), yaw.double().numpy()
-        )
+        kickoff(self.world, ids, self.command_w, cfg.kickoff, self.generator)
 
     def _reset_buffers(self, ids: torch.Tensor, s: Kinematics) -> None:
         self.episode_length_buf[ids] = 0
@@ -490,12 +378,7 @@ class DribbleEnv(VecEnv):
     # ------------------------------------------------------------------ introspection
     def observation_layout(self) -> dict[str, list[tuple[str, slice]]]:
         """Named slices of every observation group (one step of ``policy``), from the declarations."""
-        critic = (*self.policy_terms, *self._critic_privileged)
-        return {
-            "policy_step": [(n, sl) for n, sl, _ in layout(self.policy_terms)],
-            "critic": [(n, sl) for n, sl, _ in layout(critic)],
-            "estimator": [(n, sl) for n, sl, _ in layout(self._estimator)],
-        }
+        return self.observations.layout()
 
     @property
     def guidance_state(self) -> dict[str, torch.Tensor]:
@@ -509,14 +392,3 @@ class DribbleEnv(VecEnv):
 
     def close(self) -> None:
         self.world.close()
-
-
-def _columns(index: np.ndarray, device: torch.device) -> slice | torch.Tensor:
-    """Column selector of ``index``: a slice when the columns are evenly spaced and ascending
-    (indexing returns a view), otherwise an index tensor (a gather)."""
-    index = np.asarray(index, dtype=np.int64)
-    steps = np.diff(index)
-    if len(index) and (len(index) == 1 or (steps[0] > 0 and np.all(steps == steps[0]))):
-        step = int(steps[0]) if len(index) > 1 else 1
-        return slice(int(index[0]), int(index[-1]) + 1, step)
-    return torch.as_tensor(index, device=device)

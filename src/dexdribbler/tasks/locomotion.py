@@ -258,7 +258,7 @@ class LocomotionEnv(DribbleEnv):
     def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
         error = planar_norm(self.velocity_command[:, :2] - yaw_frame_velocity(s.base_lin_vel_w, s.yaw))
         return {
-            "Metrics/lin_vel_tracking_per_s": stacked[self._tracking_row].mean() / self.dt_s,
+            "Metrics/lin_vel_tracking_per_s": stacked[self.tracking_row].mean() / self.dt_s,
             "Metrics/lin_vel_error_mps": error.mean(),
             "Metrics/yaw_rate_error_radps": (self.velocity_command[:, 2] - s.base_ang_vel_b[:, 2]).abs().mean(),
         }

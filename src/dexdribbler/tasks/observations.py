@@ -14,10 +14,16 @@ describe``) and exported with a policy.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
 import torch
 
 from dexdribbler.tasks.gait import clock_inputs
 from dexdribbler.tasks.terms import ObsTerm
+
+if TYPE_CHECKING:
+    from dexdribbler.sim.world import World
 
 PROPRIOCEPTIVE_TERMS = (
     ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),
@@ -67,3 +73,34 @@ def predicted_ball_positions(
     """Ball positions k = 1..steps control steps ahead under a = -C_D v (paper Eq. 1), (N, 3 steps):
     p(t + k dt) = p + v (1 - exp(-C_D k dt)) / C_D, which tends to p + v k dt as C_D -> 0."""
     return predict_with_gains(ball_pos_b, ball_vel_b, prediction_gains(drag, dt_s, steps))
+
+
+class PrivilegedParams:
+    """The world's DR parameters as the task reads them: (N, P) float32, normalised (the drag,
+    last, physical; ``DRParams.privileged``), and the ball prediction gains of each env's drag.
+
+    On the CPU the tensor is a view of the randomiser's float32 array; elsewhere a copy whose
+    changed rows are refreshed. The gains are recomputed only for rows that changed since the
+    last :meth:`read` (the randomiser counts versions per row)."""
+
+    def __init__(self, world: World, dt_s: float, device: torch.device) -> None:
+        self._randomizer = world.randomizer
+        self._dt_s = dt_s
+        self._device = device
+        self._version = -1
+        self._params = torch.zeros(0)
+        self.gains = torch.zeros(0)
+        """(N, 2) :func:`prediction_gains` of each env's drag, as of the last :meth:`read`."""
+
+    def read(self) -> torch.Tensor:
+        dr = self._randomizer
+        if self._version < 0:
+            self._params = torch.from_numpy(dr.privileged_f32).to(self._device)
+            self.gains = prediction_gains(self._params[:, -1], self._dt_s)
+        elif self._version != dr.version:
+            rows = torch.from_numpy(np.flatnonzero(dr.row_version > self._version)).to(self._device)
+            if self._device.type != "cpu":
+                self._params[rows] = torch.from_numpy(dr.privileged_f32[rows.cpu().numpy()]).to(self._device)
+            self.gains[rows] = prediction_gains(self._params[rows, -1], self._dt_s)
+        self._version = dr.version
+        return self._params
