@@ -183,7 +183,11 @@ def test_ctrl_c_in_the_terminal_stops_the_runtime_cleanly_and_the_robot_process_
     cmd = [sys.executable, "-m", "dexdribbler", "deploy", "--policy", str(onnx_policy), "--robot", "sim",
            "--seconds", "30", "--log", str(log)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    time.sleep(8.0)
+    seen = []  # the runtime says when the robot process answered (its startup time varies with the load)
+    while not (seen and seen[-1].startswith(b"deploy: robot sim connected")):
+        seen.append(proc.stdout.readline())
+        assert seen[-1], b"".join(seen)  # the process ended before connecting
+    time.sleep(3.0)  # the soft start and some policy steps
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group, the robot process too
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out.decode()[-2000:]

@@ -291,6 +291,8 @@ def run(cfg: DeployCfg) -> dict[str, float]:
     stop = {"signal": 0}
     previous = signal.signal(signal.SIGINT, lambda signum, _f: stop.update(signal=signum))
     steps = round((cfg.seconds + cfg.safety.soft_start_s) / runtime.dt_s)
+    print(f"deploy: robot {cfg.robot} connected; {cfg.seconds:g} s at {policy.meta.control_rate_hz:g} Hz after a "
+          f"{cfg.safety.soft_start_s:g} s soft start (Ctrl-C stops)", flush=True)  # fmt: skip
     start, policy_steps, stopped_at = time.monotonic(), 0, None
     try:
         for k in range(steps):
