@@ -23,7 +23,7 @@ import time
 
 import torch
 
-from dexdribbler.learning.config import env_cfg_for
+from dexdribbler.learning.config import eval_env_cfg
 from dexdribbler.policies import scripted_policy
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.tasks.env import DribbleEnv
@@ -35,7 +35,7 @@ TERRAINS = ("flat", "low", "mid", "high", "ramp", "gravel")
 
 def soak_chunk(terrain: str, num_envs: int, steps: int, seed: int) -> dict[str, object]:
     """``steps`` control steps of ``num_envs`` envs on ``terrain`` at the DR extremes."""
-    base = env_cfg_for("dexdribbler", terrain)
+    base = eval_env_cfg("dexdribbler", terrain)
     world = dataclasses.replace(
         base.world,
         terrain=TerrainCfg(name=terrain),

@@ -19,7 +19,7 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
     (tmp / "bad.csv").write_text("0,1,0\n1,x,0\n")
     return [
         (["train", "--ppo.num-mini-batches", "0"], "--ppo.num-mini-batches must be >= 1, got 0"),
-        (["train", "--rewards.ball-vel-sigma", "0"], "--rewards.ball-vel-sigma must be > 0"),
+        (["train", "--env.rewards.ball-vel-sigma", "0"], "--env.rewards.ball-vel-sigma must be > 0"),
         (["train", "--num-envs", "many"], "--num-envs"),
         (["train", "--resume", str(tmp / "junk.pt"), "--log-dir", str(tmp / "runs")], "corrupted or not a torch file"),
         (["train", "--device", "cuda", "--log-dir", str(tmp / "runs")], "cuda"),

@@ -49,7 +49,7 @@ def describe_task(task: str = "dribble") -> str:
         lines += ["", f"observation group {group!r} ({blocks[-1][1].stop} values):"]
         lines += [f"  {name:<28} {f'{sl.start}:{sl.stop}':>9}" for name, sl in blocks]
     if task == "locomotion":
-        rc = cfg.locomotion_rewards
+        rc = cfg.locomotion.rewards
         lines += ["", f"reward terms (x dt = {env.dt_s:g} s; additive, total clipped at 0: {rc.only_positive}):"]
         lines += [f"  {name:<32} {scale:>+9g}" for name, scale in rc.scales.items()]
     else:

@@ -82,8 +82,9 @@ def _make_env(cfg: PlayCfg):
         return DribbleEnv(env_cfg, 1, seed=cfg.seed, threads=1)
     from dexdribbler.learning.build import make_env
     from dexdribbler.learning.checkpoint import load_checkpoint, train_cfg_from_state
+    from dexdribbler.learning.config import on_terrain
 
-    train_cfg = train_cfg_from_state(load_checkpoint(cfg.checkpoint), terrain=cfg.terrain)
+    train_cfg = on_terrain(train_cfg_from_state(load_checkpoint(cfg.checkpoint)), cfg.terrain)
     return make_env(train_cfg, 1, seed=cfg.seed, threads=1)
 
 

@@ -9,14 +9,14 @@ from pathlib import Path
 import torch
 
 from dexdribbler.learning.build import build_algorithm
-from dexdribbler.learning.config import ModelCfg, TrainCfg, env_cfg_for
+from dexdribbler.learning.config import ModelCfg, TrainCfg, eval_env_cfg
 from dexdribbler.learning.runner import Trainer
 from dexdribbler.tasks.env import DribbleEnv
 from tests.learning.helpers import SMALL_MODEL, tiny_cfg
 
 
 def test_paper_sizes_and_inputs() -> None:
-    env = DribbleEnv(env_cfg_for("dexdribbler"), 2, threads=1)
+    env = DribbleEnv(eval_env_cfg("dexdribbler"), 2, threads=1)
     alg = build_algorithm(env, TrainCfg(num_envs=2, init="none"), multi_gpu=None)  # from scratch: the paper's
     actor = alg.actor
     estimator_sizes = [m.out_features for m in actor.estimator if isinstance(m, torch.nn.Linear)]
@@ -33,7 +33,7 @@ def test_paper_sizes_and_inputs() -> None:
 
 
 def test_estimate_is_detached_from_the_actor_gradient() -> None:
-    env = DribbleEnv(env_cfg_for("dexdribbler"), 4, threads=1)
+    env = DribbleEnv(eval_env_cfg("dexdribbler"), 4, threads=1)
     actor = build_algorithm(env, TrainCfg(num_envs=4, model=SMALL_MODEL), None).actor
     obs = env.get_observations()
     actor(obs).sum().backward()
@@ -46,7 +46,7 @@ def test_estimate_is_detached_from_the_actor_gradient() -> None:
 
 
 def test_the_current_step_actor_reads_the_newest_step_and_the_estimate() -> None:
-    env = DribbleEnv(env_cfg_for("dexdribbler"), 2, threads=1)
+    env = DribbleEnv(eval_env_cfg("dexdribbler"), 2, threads=1)
     cfg = TrainCfg(num_envs=2, init="none", model=dataclasses.replace(SMALL_MODEL, actor_input="current"))
     actor = build_algorithm(env, cfg, None).actor
     history = torch.randn(2, 25 * 49)
@@ -57,7 +57,7 @@ def test_the_current_step_actor_reads_the_newest_step_and_the_estimate() -> None
 
 def test_estimator_regression_learns_normalised_targets() -> None:
     torch.manual_seed(0)
-    env = DribbleEnv(env_cfg_for("dexdribbler"), 64, threads=1)
+    env = DribbleEnv(eval_env_cfg("dexdribbler"), 64, threads=1)
     actor = build_algorithm(env, TrainCfg(num_envs=64, model=SMALL_MODEL), None).actor
     obs = env.get_observations()
     actor.update_normalization(obs)

@@ -11,9 +11,11 @@ import pytest
 import torch
 
 from dexdribbler.cli import main as cli
+from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.learning.checkpoint import CheckpointError, load_checkpoint
-from dexdribbler.learning.config import METHODS, TrainCfg, env_cfg_for
+from dexdribbler.learning.config import METHODS, TrainCfg, eval_env_cfg, stage_env, task_env_cfg
 from dexdribbler.learning.runner import Trainer
+from dexdribbler.tasks.env import DribbleEnv
 from tests.figures import assert_figure
 from tests.learning.helpers import tiny_cfg
 
@@ -80,7 +82,7 @@ def test_bad_checkpoints_get_clear_errors(tmp_path: Path) -> None:
 
 
 def test_presets_differ_only_in_the_two_switches() -> None:
-    cfgs = {m: env_cfg_for(m) for m in METHODS}
+    cfgs = {m: eval_env_cfg(m) for m in METHODS}
     assert cfgs["dexdribbler"].shaping.mode == "released"
     assert cfgs["dribblebot_plus"].shaping.mode == "off" and cfgs["dribblebot"].shaping.mode == "off"
     assert cfgs["dribblebot"].observations.estimator_targets == "reduced"
@@ -88,6 +90,18 @@ def test_presets_differ_only_in_the_two_switches() -> None:
     for cfg in cfgs.values():
         assert cfg.world == cfgs["dexdribbler"].world  # same DR ranges, terrain, physics
         assert cfg.rewards == cfgs["dexdribbler"].rewards
+    # a training run: the stage's env with each method's switches, a concrete choice kept
+    trained = {m: task_env_cfg(TrainCfg(method=m)) for m in METHODS}  # type: ignore[arg-type]
+    assert {m: (c.shaping.mode, c.observations.estimator_targets) for m, c in trained.items()} == {
+        m: (c.shaping.mode, c.observations.estimator_targets) for m, c in cfgs.items()
+    }
+    assert trained["dexdribbler"].kickoff.fraction == 1.0 and trained["dexdribbler"].guidance.max_speed_mps == 1.0
+    paper = TrainCfg(method="dribblebot", env=dataclasses.replace(stage_env(), shaping=ShapingCfg(mode="paper")))
+    assert (
+        task_env_cfg(paper).shaping.mode == "paper" and task_env_cfg(paper).observations.estimator_targets == "reduced"
+    )
+    with pytest.raises(ValueError, match="must be concrete, not 'preset'"):
+        DribbleEnv(stage_env(), 1, threads=1)
 
 
 def test_train_config_errors_name_the_value(tmp_path: Path) -> None:
@@ -156,15 +170,26 @@ def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
 
     rewards = RewardCfg(scales=RewardScales(dribbling_robot_ball_vel=4.0))
     commands = CommandCfg(vel_range_mps=(-0.5, 0.5), resample_interval_s=5.0)
-    cfg = tiny_cfg(tmp_path, kickoff=KickoffCfg(fraction=0.5, ball_speed_fraction=1.0),
-                   guidance=GuidanceCfg(max_speed_mps=2.0), rewards=rewards, dr_curriculum_iterations=3,
-                   commands=commands, command_curriculum_iterations=4, command_curriculum_start=0.6,
-                   random_episode_start=True)  # fmt: skip
+    env = dataclasses.replace(stage_env(), kickoff=KickoffCfg(fraction=0.5, ball_speed_fraction=1.0),
+                              guidance=GuidanceCfg(max_speed_mps=2.0), rewards=rewards, commands=commands)  # fmt: skip
+    cfg = tiny_cfg(tmp_path, env=env, dr_curriculum_iterations=3, command_curriculum_iterations=4,
+                   command_curriculum_start=0.6, random_episode_start=True)  # fmt: skip
     rebuilt = train_cfg_from_state({"train_cfg": config_dict(cfg)}, num_envs=1)
     assert rebuilt == dataclasses.replace(cfg, num_envs=1)
     trainer = Trainer(cfg, quiet=True)  # the training options reach the env
     assert trainer.env.cfg.rewards.scales.dribbling_robot_ball_vel == 4.0
     assert trainer.env.cfg.kickoff.ball_speed_fraction == 1.0
     assert trainer.env.cfg.commands == commands and trainer.env.command_w.abs().max() <= 0.6 * 0.5 + 1e-6
-    older = {k: v for k, v in config_dict(cfg).items() if k not in ("kickoff", "guidance")}  # an older checkpoint
-    assert train_cfg_from_state({"train_cfg": older}).guidance == TrainCfg().guidance != cfg.guidance
+    trainer.close()
+    # a checkpoint from before TrainCfg.env: the env options at the top level, some missing
+    older = {k: v for k, v in config_dict(cfg).items() if k != "env"}
+    older |= {
+        "terrain": "ramp",
+        "shaping": "paper",
+        "kickoff": config_dict(env.kickoff),
+        "rewards": config_dict(rewards),
+    }
+    migrated = train_cfg_from_state({"train_cfg": older})
+    assert migrated.env.world.terrain.name == "ramp" and migrated.env.shaping.mode == "paper"
+    assert migrated.env.kickoff == env.kickoff and migrated.env.rewards == rewards
+    assert migrated.env.guidance == stage_env().guidance != env.guidance  # what the older run trained with

@@ -14,7 +14,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from dexdribbler.learning.config import env_cfg_for
+from dexdribbler.learning.config import eval_env_cfg
 from dexdribbler.learning.runner import Trainer
 from dexdribbler.learning.symmetry import MirrorAugmentation, rule_for
 from dexdribbler.sim.randomization import DomainRandCfg
@@ -24,7 +24,7 @@ from tests.learning.helpers import tiny_cfg
 
 
 def _quiet_env(task: str = "locomotion") -> DribbleEnv:
-    cfg = locomotion_cfg("flat") if task == "locomotion" else env_cfg_for("dexdribbler")
+    cfg = locomotion_cfg("flat") if task == "locomotion" else eval_env_cfg("dexdribbler")
     cfg = replace(
         cfg, world=replace(cfg.world, randomization=DomainRandCfg(enabled=False)),
         observations=replace(cfg.observations, noise_level=0.0),

@@ -81,7 +81,7 @@ def test_task_reward_terms() -> None:
     assert resting.tolist() == pytest.approx([1.0 - 0.1 / 0.3, 1.0])
     assert R.dribbling_ball_vel_linear(slow[1:], torch.tensor([[0.3, 0.0, 0.0]]), 0.3).item() == pytest.approx(0.0)
     assert D.RewardScales().dribbling_ball_vel_linear == 0.0
-    with pytest.raises(ValueError, match=r"dribbling-ball-vel-linear needs --rewards\.combination additive"):
+    with pytest.raises(ValueError, match=r"dribbling-ball-vel-linear needs --env\.rewards\.combination additive"):
         D.RewardCfg(scales=D.RewardScales(dribbling_ball_vel_linear=1.0))
     D.RewardCfg(scales=D.RewardScales(dribbling_ball_vel_linear=1.0), combination="additive")
 
@@ -153,7 +153,7 @@ def test_the_additive_combination_sums_and_clips_at_zero() -> None:
     positive, negative = torch.tensor([0.08, 0.0]), torch.tensor([0.0, -0.1])
     r = R.combine_stacked(stacked, positive, negative, 0.02, additive=True)
     torch.testing.assert_close(r, torch.tensor([0.08 - 0.01, 0.0]))  # the second: 0.08 - 0.5 < 0 -> 0
-    with pytest.raises(ValueError, match=r"--rewards\.combination must be multiplicative or additive"):
+    with pytest.raises(ValueError, match=r"--env\.rewards\.combination must be multiplicative or additive"):
         D.RewardCfg(combination="product")  # type: ignore[arg-type]
 
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from dexdribbler.learning.config import METHODS, env_cfg_for
+from dexdribbler.learning.config import METHODS, eval_env_cfg
 from dexdribbler.policies import SCRIPTED, scripted_policy
 from dexdribbler.sim.backend import BACKENDS
 from dexdribbler.sim.terrains import TerrainCfg, available_terrains
@@ -119,7 +119,7 @@ def check_terrains(terrains: list[str]) -> None:
 
 def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, duration_s: float) -> DribbleEnv:
     """The evaluation env of ``spec``'s method on ``terrain`` (see module docstring)."""
-    base = env_cfg_for(spec.method, terrain)
+    base = eval_env_cfg(spec.method, terrain)
     world = dataclasses.replace(
         base.world,
         terrain=TerrainCfg(name=terrain),

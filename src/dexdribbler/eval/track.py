@@ -78,7 +78,12 @@ def make_track_env(terrain: str, num_runs: int, seed: int, duration_s: float) ->
         terminations=TerminationCfg(
             contact_force_n=math.inf, max_ball_distance_m=math.inf, max_ball_speed_mps=math.inf
         ),
-        velocity_commands=dataclasses.replace(base.velocity_commands, resample_interval_s=duration_s + 1.0),
+        locomotion=dataclasses.replace(
+            base.locomotion,
+            velocity_commands=dataclasses.replace(
+                base.locomotion.velocity_commands, resample_interval_s=duration_s + 1.0
+            ),
+        ),
     )
     return LocomotionEnv(cfg, num_runs, seed=seed)
 

@@ -13,7 +13,7 @@ v_ref is the env's own (``DribbleEnv.guidance_state``): it is computed from the 
 ball and body state, as during training, so the figures are an upper bound on what the same
 planner reaches with perceived ball velocities. The saturation (direction kept) and the clip
 keep the command inside the range the walker was trained on (``tasks/locomotion.py``);
-training saturates v_ref at 1 m/s too (``TrainCfg.guidance``). Nothing here is trained: the
+training saturates v_ref at 1 m/s too (``TrainCfg.env.guidance``). Nothing here is trained: the
 baseline shows what the guidance alone achieves with a walking policy under it.
 
 ``pusher:<locomotion policy>`` commands the same walker with a hand planner instead

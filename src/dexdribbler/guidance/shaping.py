@@ -29,7 +29,8 @@ class ShapingCfg:
     """Shaping settings.
 
     Attributes:
-        mode: ``paper``, ``released`` or ``off`` (no shaping: DribbleBot, DribbleBot+).
+        mode: ``paper``, ``released`` or ``off`` (no shaping: DribbleBot, DribbleBot+); in a
+            training config ``preset``: the method's own (``learning/config.method_env_cfg``).
         sigma_m: sigma of the foot-error factor (both forms).
         near_ball_surface_m: paper form: a foot within this distance of the ball's
             surface is free.
@@ -40,7 +41,7 @@ class ShapingCfg:
         released_velocity_sigma: released form: s in exp(-|dv|^2 / s) ((m/s)^2).
     """
 
-    mode: Literal["paper", "released", "off"] = "released"
+    mode: Literal["preset", "paper", "released", "off"] = "released"
     sigma_m: float = 0.02
     near_ball_surface_m: float = 0.10
     released_near_ball_center_m: float = 0.20

@@ -12,12 +12,12 @@ from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 
 from dexdribbler.learning.checkpoint import load_checkpoint
-from dexdribbler.learning.config import TrainCfg, env_cfg_for
+from dexdribbler.learning.config import TrainCfg, task_env_cfg
 from dexdribbler.learning.models import EstimatorActor
 from dexdribbler.learning.ppo import EstimatorPPO
 from dexdribbler.learning.symmetry import MirrorAugmentation, check_symmetric_ranges
 from dexdribbler.tasks.env import DribbleEnv
-from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
+from dexdribbler.tasks.locomotion import LocomotionEnv
 
 
 def estimator_groups(layout: list[tuple[str, slice]]) -> dict[str, slice]:
@@ -100,8 +100,5 @@ def build_algorithm(env: DribbleEnv, cfg: TrainCfg, multi_gpu: dict[str, int] | 
 
 def make_env(cfg: TrainCfg, num_envs: int, **options: Any) -> DribbleEnv:
     """The training env of ``cfg``'s task (locomotion, or the dribbling task of its method)."""
-    if cfg.task == "locomotion":
-        return LocomotionEnv(locomotion_cfg(cfg.terrain), num_envs, **options)
-    extra = {"kickoff": cfg.kickoff, "guidance": cfg.guidance, "rewards": cfg.rewards, "terminations": cfg.terminations,
-             "commands": cfg.commands}  # fmt: skip
-    return DribbleEnv(env_cfg_for(cfg.method, cfg.terrain, shaping=cfg.shaping, **extra), num_envs, **options)
+    env_cfg = task_env_cfg(cfg)
+    return (LocomotionEnv if cfg.task == "locomotion" else DribbleEnv)(env_cfg, num_envs, **options)  # type: ignore[arg-type]

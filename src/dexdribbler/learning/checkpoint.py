@@ -114,11 +114,32 @@ def dataclass_from_dict(cls: type, data: dict[str, Any]) -> Any:
     return cls(**kwargs)
 
 
+_TOP_LEVEL_ENV_KEYS = ("kickoff", "guidance", "rewards", "terminations", "commands")
+
+
+def migrate_train_cfg(data: dict[str, Any]) -> dict[str, Any]:
+    """A saved TrainCfg in today's layout. Checkpoints and policy files written before
+    ``TrainCfg.env`` (2026-12-20) kept the dribbling env's options at the top level
+    (``terrain``, ``shaping``, ``kickoff``, ``guidance``, ``rewards``, ``terminations``,
+    ``commands``) on top of the stage's defaults; they move into ``env`` unchanged."""
+    if "env" in data:
+        return data
+    from dexdribbler.learning.config import stage_env
+
+    env = config_dict(stage_env())
+    env.update({key: data[key] for key in _TOP_LEVEL_ENV_KEYS if key in data})
+    env["world"]["terrain"]["name"] = data.get("terrain", "flat")
+    env["shaping"]["mode"] = data.get("shaping", "preset")
+    kept = {k: v for k, v in data.items() if k not in (*_TOP_LEVEL_ENV_KEYS, "terrain", "shaping")}
+    return {**kept, "env": env}
+
+
 def train_cfg_from_state(state: dict[str, Any], **overrides: Any):
     """The TrainCfg a checkpoint was trained with, with ``overrides`` applied."""
     from dexdribbler.learning.config import TrainCfg
 
-    return dataclasses.replace(dataclass_from_dict(TrainCfg, state["train_cfg"]), **{"resume": None, **overrides})
+    saved = migrate_train_cfg(state["train_cfg"])
+    return dataclasses.replace(dataclass_from_dict(TrainCfg, saved), **{"resume": None, **overrides})
 
 
 def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str = "cpu"):

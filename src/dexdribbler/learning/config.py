@@ -19,13 +19,12 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from dexdribbler.guidance.feedback import GuidanceCfg
-from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.terrains import TerrainCfg
 from dexdribbler.sim.world import WorldCfg
-from dexdribbler.tasks.commands import CommandCfg, KickoffCfg
-from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
+from dexdribbler.tasks.commands import KickoffCfg
+from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.dribbling import RewardCfg, RewardScales
-from dexdribbler.tasks.terminations import TerminationCfg
+from dexdribbler.tasks.locomotion import LocomotionTaskCfg, locomotion_env_cfg
 from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 Method = Literal["dexdribbler", "dribblebot_plus", "dribblebot"]
@@ -128,22 +127,57 @@ def cpu_ppo() -> PPOCfg:
     return PPOCfg(num_learning_epochs=2, num_mini_batches=4, learning_rate=5e-4, desired_kl=0.01)
 
 
-def stage_kickoff() -> KickoffCfg:
-    """Every training episode starts behind the ball, facing the command (the warm-started
-    walker then pushes it at once; later commands point anywhere)."""
-    return KickoffCfg(fraction=1.0)
+def stage_env() -> DribbleEnvCfg:
+    """The dribbling stage's env (``TrainCfg.env``): the paper's task on flat ground with
+
+    - every training episode starting behind the ball, facing the command (``kickoff.fraction``
+      1: the warm-started walker then pushes it at once; later commands point anywhere);
+    - the paper's feedback law with v_ref saturated at 1 m/s (``guidance.max_speed_mps``;
+      unsaturated it asks for 4-6 m/s once the ball has drifted from the robot:
+      docs/experiments/2026-12-15-dribbling-stage.md);
+    - the DribbleBot rewards plus body-velocity tracking of the ball command at scale 2
+      (``rewards.scales.tracking_lin_vel``: keeps the walker walking while the ball terms take
+      over; 0 in the released set);
+    - the shaping mode and estimator targets of the method (``preset``, :func:`method_env_cfg`).
+    """
+    base = DribbleEnvCfg()
+    return dataclasses.replace(
+        base,
+        kickoff=KickoffCfg(fraction=1.0),
+        guidance=GuidanceCfg(max_speed_mps=1.0),
+        rewards=RewardCfg(scales=RewardScales(tracking_lin_vel=2.0)),
+        shaping=dataclasses.replace(base.shaping, mode="preset"),
+        observations=dataclasses.replace(base.observations, estimator_targets="preset"),
+    )
 
 
-def stage_guidance() -> GuidanceCfg:
-    """The paper's feedback law with v_ref saturated at 1 m/s (unsaturated it asks for 4-6 m/s
-    once the ball has drifted from the robot: docs/experiments/2026-12-15-dribbling-stage.md)."""
-    return GuidanceCfg(max_speed_mps=1.0)
+def method_env_cfg(method: str, env: DribbleEnvCfg) -> DribbleEnvCfg:
+    """The dribbling env of a method preset: where ``env`` leaves the shaping mode or the
+    estimator targets at ``preset``, the method's own (dexdribbler: the released shaping and the
+    full targets; dribblebot_plus: no shaping, full targets; dribblebot: no shaping, the reduced
+    targets). A concrete value in ``env`` is kept (e.g. ``--env.shaping.mode paper``)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    mode = env.shaping.mode if env.shaping.mode != "preset" else ("released" if method == "dexdribbler" else "off")
+    targets = env.observations.estimator_targets
+    targets = targets if targets != "preset" else ("reduced" if method == "dribblebot" else "full")
+    return dataclasses.replace(
+        env,
+        shaping=dataclasses.replace(env.shaping, mode=mode),
+        observations=dataclasses.replace(env.observations, estimator_targets=targets),
+    )
 
 
-def stage_rewards() -> RewardCfg:
-    """The DribbleBot set plus body-velocity tracking of the ball command at scale 2 (keeps the
-    warm-started walker walking while the ball terms take over; 0 in the released set)."""
-    return RewardCfg(scales=RewardScales(tracking_lin_vel=2.0))
+def eval_env_cfg(method: str, terrain: str = "flat") -> DribbleEnvCfg:
+    """The task's defaults on ``terrain`` with the switches of ``method`` (what evaluation,
+    viewing and tests build a method's env from)."""
+    base = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
+    preset = dataclasses.replace(
+        base,
+        shaping=dataclasses.replace(base.shaping, mode="preset"),
+        observations=dataclasses.replace(base.observations, estimator_targets="preset"),
+    )
+    return method_env_cfg(method, preset)
 
 
 AUTO_INIT = {"dribble": "pretrained:go1_locomotion_v1", "locomotion": None}
@@ -168,9 +202,6 @@ class TrainCfg:
         compile: compile the env's per-step math (``utils/compile.py``: the same values up to
             float rounding, a faster env step; about 20 s at the first step of a fresh machine,
             a few seconds once Inductor's on-disk cache holds the kernels).
-        terrain: training terrain.
-        shaping: ``preset`` (the method's own), or force ``paper``, ``released`` or ``off``
-            (to compare the shaping forms at the same seed and budget).
         resume: checkpoint to continue from (model, optimiser, normalisers, iteration, RNG);
             ``--iterations`` is the total to reach, counted from the first iteration.
         init: start the networks from a trained policy of this or another task (a checkpoint,
@@ -190,8 +221,11 @@ class TrainCfg:
         run_name: default: ``<method>_seed<seed>``.
         save_interval: checkpoint every this many iterations.
         keep_last: keep this many periodic checkpoints (plus ``best.pt`` and ``last.pt``).
-        commands: the dribbling task's ball-velocity commands (default: the paper's U[-1.5, 1.5]^2
-            m/s, resampled every 10 s).
+        env: the dribbling task's env, every option a flag (``--env.world.terrain.name ramp``,
+            ``--env.kickoff.fraction 0.5``, ``--env.rewards.scales.tracking-lin-vel 0``,
+            ``--env.shaping.mode paper``, ...; :func:`stage_env`); the locomotion task uses its
+            shared fields (world, observations, actions, gait, terminations).
+        locomotion: the locomotion task's own commands, rewards and episode length.
         command_curriculum_iterations: the command ranges widen linearly from
             ``command_curriculum_start`` times their size to the full ranges over this many
             iterations (``DribbleEnv.command_scale``; both tasks); 0: the full ranges throughout.
@@ -199,15 +233,6 @@ class TrainCfg:
         random_episode_start: at the start (and at a resume) every env's episode clock starts at a
             uniform step of its episode (``DribbleEnv.desynchronise_episodes``), so that episode
             ends and command resamples do not come for every env at once.
-        kickoff: share of training episodes that start behind the ball, facing the command
-            (``tasks/commands.py``; default 1; 0: every start random).
-        guidance: the feedback controller of the dynamic supervision (used where the preset
-            shapes; logged for all; default: the paper's law saturated at 1 m/s).
-        rewards: the reward terms' scales and kernels (default: the released DribbleBot values,
-            notes section 5, plus ``tracking_lin_vel`` 2; identical for the three presets).
-        terminations: the episode ends (default: the released rules; the options that let the
-            ball touch the body and restart a lost ball as a timeout are measured in
-            docs/experiments/2026-12-15-dribbling-incentives.md).
         dr_curriculum_iterations: the domain randomisation ranges and perturbations widen
             linearly from their nominal values to the full ranges over this many iterations
             (``DomainRandomizer.scale``); 0: the full ranges from the first iteration.
@@ -226,8 +251,6 @@ class TrainCfg:
     backend: Literal["cpu", "warp"] = "cpu"
     threads: int | None = None
     compile: bool = COMPILE_DEFAULT
-    terrain: str = "flat"
-    shaping: Literal["preset", "paper", "released", "off"] = "preset"
     resume: str | None = None
     init: str | None = "auto"
     critic_warmup_iterations: int = 20
@@ -237,14 +260,11 @@ class TrainCfg:
     run_name: str | None = None
     save_interval: int = 25
     keep_last: int = 3
-    commands: CommandCfg = field(default_factory=CommandCfg)
+    env: DribbleEnvCfg = field(default_factory=stage_env)
+    locomotion: LocomotionTaskCfg = field(default_factory=LocomotionTaskCfg)
     command_curriculum_iterations: int = 0
     command_curriculum_start: float = 0.3
     random_episode_start: bool = False
-    kickoff: KickoffCfg = field(default_factory=stage_kickoff)
-    guidance: GuidanceCfg = field(default_factory=stage_guidance)
-    rewards: RewardCfg = field(default_factory=stage_rewards)
-    terminations: TerminationCfg = field(default_factory=TerminationCfg)
     dr_curriculum_iterations: int = 0
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     model: ModelCfg = field(default_factory=ModelCfg)
@@ -270,8 +290,6 @@ class TrainCfg:
             raise ValueError(f"--command-curriculum-start must be in (0, 1], got {self.command_curriculum_start}")
         if self.dr_curriculum_iterations < 0:
             raise ValueError(f"--dr-curriculum-iterations must be >= 0, got {self.dr_curriculum_iterations}")
-        if self.shaping not in ("preset", "paper", "released", "off"):
-            raise ValueError(f"--shaping must be preset, paper, released or off, got {self.shaping!r}")
         if self.backend not in ("cpu", "warp"):
             raise ValueError(f"--backend must be cpu or warp, got {self.backend!r}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
@@ -294,30 +312,15 @@ class TrainCfg:
         return self.run_name or f"{'locomotion' if self.task == 'locomotion' else self.method}_seed{self.seed}"
 
 
-def env_cfg_for(
-    method: str,
-    terrain: str = "flat",
-    base: DribbleEnvCfg | None = None,
-    shaping: str = "preset",
-    kickoff: KickoffCfg | None = None,
-    guidance: GuidanceCfg | None = None,
-    rewards: RewardCfg | None = None,
-    terminations: TerminationCfg | None = None,
-    commands: CommandCfg | None = None,
-) -> DribbleEnvCfg:
-    """The dribbling task of one method preset (everything else identical); ``kickoff``,
-    ``guidance``, ``rewards``, ``terminations`` and ``commands`` replace the base's episode
-    starts, feedback controller, reward settings, episode ends and commands (training options)."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
-    base = base or DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
-    mode = ("released" if method == "dexdribbler" else "off") if shaping == "preset" else shaping
-    shaping_cfg = ShapingCfg(mode=mode)  # type: ignore[arg-type]
-    targets = "reduced" if method == "dribblebot" else "full"
-    observations = dataclasses.replace(base.observations, estimator_targets=targets)
-    assert isinstance(observations, ObservationCfg)
-    return dataclasses.replace(
-        base, shaping=shaping_cfg, observations=observations, kickoff=kickoff or base.kickoff,
-        guidance=guidance or base.guidance, rewards=rewards or base.rewards,
-        terminations=terminations or base.terminations, commands=commands or base.commands,
-    )  # fmt: skip
+def task_env_cfg(cfg: TrainCfg) -> DribbleEnvCfg:
+    """The env config a training run builds: the locomotion task on the shared fields of
+    ``cfg.env``, or the dribbling task of ``cfg.method``."""
+    if cfg.task == "locomotion":
+        return locomotion_env_cfg(method_env_cfg("dexdribbler", cfg.env), cfg.locomotion)
+    return method_env_cfg(cfg.method, cfg.env)
+
+
+def on_terrain(cfg: TrainCfg, terrain: str) -> TrainCfg:
+    """``cfg`` with its env on ``terrain`` (e.g. to view or evaluate a run elsewhere)."""
+    world = dataclasses.replace(cfg.env.world, terrain=TerrainCfg(name=terrain))
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, world=world))

@@ -28,14 +28,14 @@ class ObservationCfg:
         estimator_targets: ``full`` (paper: DR parameters, body velocities and height, the
             ball's true relative position and velocity and its position predicted for the
             next two steps) or ``reduced`` (DribbleBot: body velocities, height, ball
-            position and velocity).
+            position and velocity); in a training config ``preset``: the method's own.
     """
 
     history_length: int = 25
     clip: float = 5.0
     noise_level: float = 1.0
     vision_lag_steps: int = 2
-    estimator_targets: Literal["full", "reduced"] = "full"
+    estimator_targets: Literal["preset", "full", "reduced"] = "full"
 
     def __post_init__(self) -> None:
         if self.history_length < 1:

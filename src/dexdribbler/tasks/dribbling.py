@@ -114,7 +114,7 @@ REWARD_TERMS = (
 RewardScales = scales_config(
     "RewardScales", REWARD_TERMS, __name__, "Scale of every dribbling reward term (each multiplied by dt)."
 )
-"""One float per term of :data:`REWARD_TERMS` (``--rewards.scales.<name>``), generated from it."""
+"""One float per term of :data:`REWARD_TERMS` (``--env.rewards.scales.<name>``), generated from it."""
 
 
 @dataclass(frozen=True)
@@ -151,17 +151,17 @@ class RewardCfg:
         positive = ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma")
         for name in (*positive, "linear_min_speed_mps"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+                raise ValueError(f"--env.rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
         if self.scales.dribbling_ball_vel_linear > 0 and self.combination != "additive":
             raise ValueError(
-                "--rewards.scales.dribbling-ball-vel-linear needs --rewards.combination additive: the term is "
+                "--env.rewards.scales.dribbling-ball-vel-linear needs --env.rewards.combination additive: the term is "
                 "negative without bound for a ball moving the wrong way, and in r_pos exp(r_neg / sigma) a negative "
                 "r_pos turns the penalties into rewards"
             )
         if self.combination not in ("multiplicative", "additive"):
-            raise ValueError(f"--rewards.combination must be multiplicative or additive, got {self.combination!r}")
+            raise ValueError(f"--env.rewards.combination must be multiplicative or additive, got {self.combination!r}")
         if not 0 < self.soft_joint_limit <= 1:
-            raise ValueError(f"--rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
+            raise ValueError(f"--env.rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
 
 
 POLICY_TERMS = (

@@ -74,6 +74,9 @@ class DribbleEnv(VecEnv):
         (``utils/compile.py``; the same values up to float rounding, faster per step, seconds to
         compile at the first step). The observation groups stay eager: mostly concatenations,
         they were slower compiled (docs/task.md, throughput)."""
+        if "preset" in (cfg.shaping.mode, cfg.observations.estimator_targets):
+            raise ValueError("the env's shaping mode and estimator targets must be concrete, not 'preset' (a training "
+                             "config resolves them by its method: learning/config.method_env_cfg)")  # fmt: skip
         self.cfg = cfg
         self.num_envs = num_envs
         self.device = torch.device(device)

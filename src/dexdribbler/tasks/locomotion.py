@@ -26,7 +26,7 @@ history step, and its ball command (slots 47-48) from the weights of the body co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
@@ -70,11 +70,11 @@ class VelocityCommandCfg:
         for name in ("lin_vel_range_mps", "yaw_rate_range_radps"):
             low, high = getattr(self, name)
             if not low <= high:
-                raise ValueError(f"--commands.{name.replace('_', '-')}={getattr(self, name)}: low must be <= high")
+                raise ValueError(f"--locomotion.velocity-commands.{name.replace('_', '-')}={getattr(self, name)}: low must be <= high")
         if not 0.0 <= self.stand_fraction <= 1.0:
-            raise ValueError(f"--commands.stand-fraction must be in [0, 1], got {self.stand_fraction}")
+            raise ValueError(f"--locomotion.velocity-commands.stand-fraction must be in [0, 1], got {self.stand_fraction}")
         if self.resample_interval_s <= 0:
-            raise ValueError(f"--commands.resample-interval-s must be > 0, got {self.resample_interval_s}")
+            raise ValueError(f"--locomotion.velocity-commands.resample-interval-s must be > 0, got {self.resample_interval_s}")
 
 
 def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -100,7 +100,7 @@ def yaw_frame_velocity(base_lin_vel_w: torch.Tensor, yaw: torch.Tensor) -> torch
 
 
 def _rc(c: StepContext) -> LocomotionRewardCfg:
-    return c.env.cfg.locomotion_rewards
+    return c.env.cfg.locomotion.rewards
 
 
 REWARD_TERMS = (
@@ -146,7 +146,7 @@ REWARD_TERMS = (
 LocomotionScales = scales_config(
     "LocomotionScales", REWARD_TERMS, __name__, "Scale of every locomotion reward term (each multiplied by dt)."
 )
-"""One float per term of :data:`REWARD_TERMS` (``--rewards.scales.<name>``), generated from it."""
+"""One float per term of :data:`REWARD_TERMS` (``--locomotion.rewards.scales.<name>``), generated from it."""
 
 
 @dataclass(frozen=True)
@@ -174,23 +174,38 @@ class LocomotionRewardCfg:
     def __post_init__(self) -> None:
         for name in ("tracking_sigma", "contact_force_sigma", "contact_vel_sigma"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"--rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+                raise ValueError(f"--locomotion.rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
-class LocomotionEnvCfg(DribbleEnvCfg):
-    """The locomotion task (dribbling's fields, with its own commands and rewards).
+class LocomotionTaskCfg:
+    """What the locomotion task sets on top of the shared env (``TrainCfg.locomotion``).
 
     Attributes:
+        episode_length_s: episode duration (20 s).
         velocity_commands: body-velocity commands.
-        locomotion_rewards: the additive reward set.
+        rewards: the additive reward set.
         ball_parking_distance_m: the ball is put this far ahead at every reset.
     """
 
     episode_length_s: float = 20.0
     velocity_commands: VelocityCommandCfg = field(default_factory=VelocityCommandCfg)
-    locomotion_rewards: LocomotionRewardCfg = field(default_factory=LocomotionRewardCfg)
+    rewards: LocomotionRewardCfg = field(default_factory=LocomotionRewardCfg)
     ball_parking_distance_m: float = 30.0
+
+
+@dataclass(frozen=True)
+class LocomotionEnvCfg(DribbleEnvCfg):
+    """The locomotion task: the shared env's fields (world, observations, actions, gait,
+    terminations) and the task's own (``locomotion``); dribbling's commands, kick-offs, rewards,
+    guidance and shaping are not used.
+
+    Attributes:
+        locomotion: the task's commands, rewards and episode length.
+    """
+
+    episode_length_s: float = 20.0
+    locomotion: LocomotionTaskCfg = field(default_factory=LocomotionTaskCfg)
 
 
 def sample_velocity_commands(
@@ -219,22 +234,24 @@ class LocomotionEnv(DribbleEnv):
         self.velocity_command = torch.zeros(num_envs, 3, device=torch.device(str(kwargs.get("device", "cpu"))))
         """(N, 3) the command (vx, vy in the yaw frame, yaw rate)."""
         super().__init__(cfg, num_envs, **kwargs)  # type: ignore[arg-type]
-        self.command_interval = max(1, round(cfg.velocity_commands.resample_interval_s / self.dt_s))
-        rc = cfg.locomotion_rewards
+        self.command_interval = max(1, round(cfg.locomotion.velocity_commands.resample_interval_s / self.dt_s))
+        rc = cfg.locomotion.rewards
         ranges = torch.tensor(self.robot.joint_range_rad, device=self.device)
         mid, half = ranges.mean(dim=1), (ranges[:, 1] - ranges[:, 0]) / 2
         self.soft_low, self.soft_high = mid - rc.soft_joint_limit * half, mid + rc.soft_joint_limit * half
 
     def _reward_scales(self) -> LocomotionScales:  # type: ignore[override]
-        return self.cfg.locomotion_rewards.scales
+        return self.cfg.locomotion.rewards.scales
 
     def _resample_commands(self, ids: torch.Tensor) -> None:
-        commands = sample_velocity_commands(len(ids), self.cfg.velocity_commands, self.generator, self.command_scale)
+        commands = sample_velocity_commands(
+            len(ids), self.cfg.locomotion.velocity_commands, self.generator, self.command_scale
+        )
         self.velocity_command[ids] = commands.to(self.device)
 
     def _start_episodes(self, ids: torch.Tensor) -> None:
         self._resample_commands(ids)
-        self.world.place_ball_ahead(ids.cpu().numpy(), self.cfg.ball_parking_distance_m)
+        self.world.place_ball_ahead(ids.cpu().numpy(), self.cfg.locomotion.ball_parking_distance_m)
 
     def _reward(
         self, s: Snapshot, actions: torch.Tensor, target: torch.Tensor, feet_idx: torch.Tensor
@@ -244,7 +261,7 @@ class LocomotionEnv(DribbleEnv):
         desired = desired_contact_states(feet_idx, self.cfg.gait.kappa)
         stacked = table.stack(StepContext(self, s, feet_idx, actions, target, desired))  # (T, N)
         reward = ((table.positive_w + table.negative_w)[:, None] * stacked).sum(dim=0)
-        if self.cfg.locomotion_rewards.only_positive:
+        if self.cfg.locomotion.rewards.only_positive:
             reward = reward.clamp_min(0.0)
         return reward, stacked, {"unshaped": reward}
 
@@ -281,3 +298,9 @@ def locomotion_cfg(terrain: str = "flat", base: LocomotionEnvCfg | None = None) 
 
     base = base or LocomotionEnvCfg()
     return replace(base, world=replace(base.world, terrain=TerrainCfg(name=terrain)))
+
+
+def locomotion_env_cfg(env: DribbleEnvCfg, task: LocomotionTaskCfg) -> LocomotionEnvCfg:
+    """The locomotion task on the shared fields of ``env`` (world, observations, actions, ...)."""
+    shared = {f.name: getattr(env, f.name) for f in fields(DribbleEnvCfg)}
+    return LocomotionEnvCfg(**{**shared, "episode_length_s": task.episode_length_s}, locomotion=task)

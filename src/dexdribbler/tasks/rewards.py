@@ -78,7 +78,7 @@ def dribbling_ball_vel_angle(command_w: torch.Tensor, ball_vel_w: torch.Tensor) 
 def tracking_lin_vel(command_w: torch.Tensor, base_lin_vel_w: torch.Tensor, sigma: float) -> torch.Tensor:
     """exp(-|c - v_base,xy|^2 / sigma), world frame: the body moves at the ball's commanded
     velocity. Walk-these-ways' velocity-tracking term (there against a body command, sigma
-    0.25), not part of the DribbleBot set: with ``--rewards.scales.tracking-lin-vel`` it teaches
+    0.25), not part of the DribbleBot set: with ``--env.rewards.scales.tracking-lin-vel`` it teaches
     walking, which the dribbling terms reward only weakly (docs/learning.md)."""
     return torch.exp(-(command_w - base_lin_vel_w[:, :2]).square().sum(dim=-1) / sigma)
 

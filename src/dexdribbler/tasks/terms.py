@@ -5,7 +5,7 @@ that evaluates it on the step's :class:`StepContext`) and each observation group
 of :class:`ObsTerm` (name, width, scale, noise, unit, getter). From those lists come:
 
 - the scales config (:func:`scales_config`): one float field per term, so every term has its
-  CLI flag ``--rewards.scales.<name>`` and is saved with the run;
+  CLI flag ``--env.rewards.scales.<name>`` and is saved with the run;
 - the rows of the stacked reward terms (:class:`RewardTable`), the episode sums and logs: only
   terms with a non-zero scale are computed (plus the task's tracking term, for its metric);
 - the observation vectors (:func:`concat`) and their named layout (:func:`layout`), which
