@@ -67,14 +67,15 @@ class VelocityCommandCfg:
     resample_interval_s: float = 10.0
 
     def __post_init__(self) -> None:
+        flag = "--locomotion.velocity-commands."
         for name in ("lin_vel_range_mps", "yaw_rate_range_radps"):
             low, high = getattr(self, name)
             if not low <= high:
-                raise ValueError(f"--locomotion.velocity-commands.{name.replace('_', '-')}={getattr(self, name)}: low must be <= high")
+                raise ValueError(f"{flag}{name.replace('_', '-')}={getattr(self, name)}: low must be <= high")
         if not 0.0 <= self.stand_fraction <= 1.0:
-            raise ValueError(f"--locomotion.velocity-commands.stand-fraction must be in [0, 1], got {self.stand_fraction}")
+            raise ValueError(f"{flag}stand-fraction must be in [0, 1], got {self.stand_fraction}")
         if self.resample_interval_s <= 0:
-            raise ValueError(f"--locomotion.velocity-commands.resample-interval-s must be > 0, got {self.resample_interval_s}")
+            raise ValueError(f"{flag}resample-interval-s must be > 0, got {self.resample_interval_s}")
 
 
 def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -174,7 +175,8 @@ class LocomotionRewardCfg:
     def __post_init__(self) -> None:
         for name in ("tracking_sigma", "contact_force_sigma", "contact_vel_sigma"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"--locomotion.rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+                value = getattr(self, name)
+                raise ValueError(f"--locomotion.rewards.{name.replace('_', '-')} must be > 0, got {value}")
 
 
 @dataclass(frozen=True)
