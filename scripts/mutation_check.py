@@ -43,8 +43,8 @@ FAULTS = (
           "return torch.stack([c * vx - s * vy, s * vx + c * vy], dim=-1)", ("tests/tasks/test_locomotion.py",)),
     # terminations
     Fault("termination_cause_dropped", T + "dribbling.py",
-          '"ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),',
-          '"ball_too_fast": torch.zeros_like(unstable),', ("tests/tasks/test_wiring.py",)),
+          "lambda c: T.ball_too_fast(c.s.ball_vel_w, _tc(c).max_ball_speed_mps),",
+          "lambda c: torch.zeros_like(c.s.ball_vel_w[:, 0], dtype=torch.bool),", ("tests/tasks/test_wiring.py",)),
     Fault("ball_speed_one_sided", T + "terminations.py", "return (ball_vel_w[:, :2].abs() > max_speed_mps).any(dim=-1)",
           "return (ball_vel_w[:, :2] > max_speed_mps).any(dim=-1)", ("tests/tasks/test_wiring.py",)),
     Fault("timeout_counted_as_failure", T + "env.py",
@@ -167,9 +167,8 @@ FAULTS = (
           'state = torch.load(path, map_location="cpu", weights_only=True)',
           'state = torch.load(path, map_location="cpu", weights_only=False)', ("tests/perception/test_detector.py",)),
     # dribbling-stage training options
-    Fault("ball_contact_rule_ignored", T + "dribbling.py",
-          "ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force",
-          "ending = body_force", ("tests/tasks/test_wiring.py",)),
+    Fault("ball_contact_rule_ignored", T + "dribbling.py", "    if c.env.cfg.terminations.ball_contact_ends:",
+          "    if True:", ("tests/tasks/test_wiring.py",)),
     Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
           "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
     # independent audit (2026-12-20): written from the source alone, before running any test

@@ -27,7 +27,7 @@ from dexdribbler.sim.state import Snapshot
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms, predict_with_gains
-from dexdribbler.tasks.terms import ObsTerm, StepContext, reward_term, scales_config, without_noise
+from dexdribbler.tasks.terms import ObsTerm, StepContext, TerminationTerm, reward_term, scales_config, without_noise
 from dexdribbler.utils.rotations import rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
 
@@ -244,17 +244,36 @@ def supervise(env, s, reward: torch.Tensor, feet_idx: torch.Tensor) -> tuple[tor
     return shaped, guidance, drawn
 
 
-def terminations(env, s: Snapshot, unstable: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The failure causes of this step (N,) bool each, by name (timeouts are added after)."""
-    cfg = env.cfg
-    body_force = s.body_contact_force[:, env.termination_idx]
-    ending = body_force if cfg.terminations.ball_contact_ends else s.ground_contact_force
-    return {
-        "illegal_contact": T.illegal_contact(ending, cfg.terminations.contact_force_n),
-        "ball_too_far": T.ball_too_far(s.ball_pos_w, s.base_pos_w, cfg.terminations.max_ball_distance_m),
-        "ball_too_fast": T.ball_too_fast(s.ball_vel_w, cfg.terminations.max_ball_speed_mps),
-        "unstable": unstable,
-    }
+def _ending_contact(c: StepContext) -> torch.Tensor:
+    """The contact forces that end an episode: every contact of the termination bodies (released
+    rule: the ball too), or only their contacts with the terrain (``no_ball_contact_ends``)."""
+    if c.env.cfg.terminations.ball_contact_ends:
+        return c.s.body_contact_force[:, c.env.termination_idx]
+    return c.s.ground_contact_force
+
+
+def _tc(c: StepContext):
+    return c.env.cfg.terminations
+
+
+TERMINATION_TERMS = (
+    TerminationTerm(
+        "illegal_contact",
+        lambda c: T.illegal_contact(_ending_contact(c), _tc(c).contact_force_n),
+        "a trunk, hip or thigh contact above contact_force_n",
+    ),
+    TerminationTerm(
+        "ball_too_far",
+        lambda c: T.ball_too_far(c.s.ball_pos_w, c.s.base_pos_w, _tc(c).max_ball_distance_m),
+        "the ball farther than max_ball_distance_m from the base",
+    ),
+    TerminationTerm(
+        "ball_too_fast",
+        lambda c: T.ball_too_fast(c.s.ball_vel_w, _tc(c).max_ball_speed_mps),
+        "a ball velocity component beyond max_ball_speed_mps, either sign",
+    ),
+)
+"""The dribbling task's failure causes (released code; ``tasks/terminations.py``)."""
 
 
 def metrics(env, s: Snapshot, stacked: torch.Tensor, guidance: dict) -> dict[str, torch.Tensor]:

@@ -33,7 +33,6 @@ from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
 
 Tensors = dict[str, torch.Tensor]
-TERMINATION_CAUSES = ("illegal_contact", "ball_too_far", "ball_too_fast", "unstable", "time_out")
 
 
 class DribbleEnv(VecEnv):
@@ -44,15 +43,15 @@ class DribbleEnv(VecEnv):
     observation machinery (e.g. ``tasks/locomotion.py``) subclasses it with its own
     declarations (:attr:`reward_terms`, :attr:`policy_terms`, :meth:`critic_terms`,
     :meth:`estimator_terms`, :meth:`_reward_scales`) and the hooks it changes
-    (:meth:`_reward`, :meth:`_causes`, :meth:`_metrics`, :meth:`_resample_commands`).
+    (:meth:`_reward`, :attr:`termination_terms`, :meth:`_metrics`, :meth:`_resample_commands`).
     """
 
     reward_terms = D.REWARD_TERMS
     """The reward terms, in row order (scales from :meth:`_reward_scales`)."""
     policy_terms = D.POLICY_TERMS
     """The step observation's blocks, in order."""
-    _causes = D.terminations
-    """(env, snapshot, unstable) -> the failure causes of the step by name, (N,) bool each."""
+    termination_terms = D.TERMINATION_TERMS
+    """The failure causes (the env adds ``unstable`` and ``time_out``)."""
     _metrics = D.metrics
     """(env, snapshot, stacked terms, guidance) -> whole-batch figures of the step (compiled math)."""
     _step_log = D.step_log
@@ -203,7 +202,7 @@ class DribbleEnv(VecEnv):
         s = Snapshot(**fields_now)
         time_out = causes["time_out"]
         if not cfg.terminations.ball_too_far_is_failure:  # a restart that PPO bootstraps
-            time_out = time_out | causes["ball_too_far"]
+            time_out = time_out | causes.get("ball_too_far", torch.zeros_like(time_out))
         # the last step's buffers become the step before's: swapped, then overwritten
         self.last_last_action, self.last_action = self.last_action, self.last_last_action
         self.last_action.copy_(actions)
@@ -254,7 +253,8 @@ class DribbleEnv(VecEnv):
         self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
         feet_idx = foot_indices(self.gait_index, cfg.gait)
         reward, stacked, guidance = self._reward(s, actions, target, feet_idx)
-        causes = self._causes(s, unstable)
+        ctx = StepContext(self, s, feet_idx)
+        causes = {t.name: t.func(ctx) for t in self.termination_terms} | {"unstable": unstable}
         failed = torch.stack(list(causes.values())).any(dim=0)
         causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
         # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
@@ -357,8 +357,8 @@ class DribbleEnv(VecEnv):
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())
         # every cause ends the episode: its envs are all among ``ids``, so count over all envs
-        counts = torch.stack([causes[name] for name in TERMINATION_CAUSES]).sum(dim=1).tolist()
-        log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(TERMINATION_CAUSES, counts, strict=True)})
+        counts = torch.stack(list(causes.values())).sum(dim=1).tolist()
+        log.update({f"Episode_Termination/{k}": float(v) for k, v in zip(causes, counts, strict=True)})
         return log
 
     @property

@@ -38,7 +38,7 @@ from dexdribbler.tasks.dribbling import dr_terms
 from dexdribbler.tasks.env import DribbleEnv, Tensors
 from dexdribbler.tasks.gait import desired_contact_states
 from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms
-from dexdribbler.tasks.terms import ObsTerm, StepContext, reward_term, scales_config, without_noise
+from dexdribbler.tasks.terms import ObsTerm, StepContext, TerminationTerm, reward_term, scales_config, without_noise
 from dexdribbler.utils.vectors import planar_norm
 
 LOCOMOTION_TERMS = (
@@ -224,12 +224,25 @@ def sample_velocity_commands(
     return torch.where(u[:, 3:] < cfg.stand_fraction, torch.zeros_like(command), command)
 
 
+TERMINATION_TERMS = (
+    TerminationTerm(
+        "illegal_contact",
+        lambda c: T.illegal_contact(
+            c.s.body_contact_force[:, c.env.termination_idx], c.env.cfg.terminations.contact_force_n
+        ),
+        "a trunk, hip or thigh contact above contact_force_n (the ball is parked out of reach)",
+    ),
+)
+"""The locomotion task's failure cause: a fall (no ball terminations)."""
+
+
 class LocomotionEnv(DribbleEnv):
     """Velocity-tracking locomotion on the dribbling env's machinery (see module docstring)."""
 
     cfg: LocomotionEnvCfg
     reward_terms = REWARD_TERMS
     policy_terms = LOCOMOTION_TERMS
+    termination_terms = TERMINATION_TERMS
     tracking_term = "tracking_lin_vel"
 
     def __init__(self, cfg: LocomotionEnvCfg, num_envs: int, **kwargs: object) -> None:
@@ -266,13 +279,6 @@ class LocomotionEnv(DribbleEnv):
         if self.cfg.locomotion.rewards.only_positive:
             reward = reward.clamp_min(0.0)
         return reward, stacked, {"unshaped": reward}
-
-    def _causes(self, s: Snapshot, unstable: torch.Tensor) -> Tensors:
-        never = torch.zeros_like(unstable)
-        contact = T.illegal_contact(
-            s.body_contact_force[:, self.termination_idx], self.cfg.terminations.contact_force_n
-        )
-        return {"illegal_contact": contact, "ball_too_far": never, "ball_too_fast": never, "unstable": unstable}
 
     def _metrics(self, s: Snapshot, stacked: torch.Tensor, guidance: Tensors) -> Tensors:
         error = planar_norm(self.velocity_command[:, :2] - yaw_frame_velocity(s.base_lin_vel_w, s.yaw))

@@ -9,7 +9,9 @@ of :class:`ObsTerm` (name, width, scale, noise, unit, getter). From those lists 
 - the rows of the stacked reward terms (:class:`RewardTable`), the episode sums and logs: only
   terms with a non-zero scale are computed (plus the task's tracking term, for its metric);
 - the observation vectors (:func:`concat`) and their named layout (:func:`layout`), which
-  ``describe``, the checkpoints, the ONNX metadata and the warm start read.
+  ``describe``, the checkpoints, the ONNX metadata and the warm start read;
+- the failure causes of a step and their logs, from a tuple of :class:`TerminationTerm`
+  (the env adds ``unstable`` from the world and ``time_out``).
 
 mjlab's manager-based task configs (``RewardTermCfg``, ``ObsTerm``) are the anchor; here a
 term's function is a binding of a pure function over batched tensors (``tasks/rewards.py``),
@@ -68,6 +70,21 @@ class RewardTerm:
 
     name: str
     scale: float
+    func: Callable[[StepContext], torch.Tensor]
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class TerminationTerm:
+    """One failure cause of an episode.
+
+    Attributes:
+        name: the cause's name (its log key ``Episode_Termination/<name>``).
+        func: (N,) bool, where the cause ends the episode this step, on a :class:`StepContext`.
+        doc: one line: the rule and where it comes from.
+    """
+
+    name: str
     func: Callable[[StepContext], torch.Tensor]
     doc: str = ""
 
