@@ -46,7 +46,7 @@ def test_the_assembled_observation_is_the_training_envs() -> None:
     last = np.zeros(12)
     for step in range(40):
         expected = env.history[0, -1].double().numpy()
-        got = builder.step_observation(_state(env), last, env.ball_observed_b[0].double().numpy(),
+        got = builder.step_observation(_state(env), last, env.state.ball_observed_b[0].double().numpy(),
                                        env.command_w[0].double().numpy())  # fmt: skip
         np.testing.assert_allclose(got, expected, atol=2e-5, err_msg=f"step {step}")
         builder.advance_clock()

@@ -47,7 +47,7 @@ def test_the_walker_sees_the_shared_slots_and_the_planner_command(walker: Path) 
     actions = policy(obs)
     v_ref_w = env.guidance_state["v_ref_w"]
     yaw = env.history[:, -1, 43]
-    command = planner_command(v_ref_w, yaw, env.ball_observed_b, policy.yaw_gain)
+    command = planner_command(v_ref_w, yaw, env.state.ball_observed_b, policy.yaw_gain)
     torch.testing.assert_close(policy.command, command)
     newest = torch.cat([env.history[:, -1, :SHARED_SLOTS], command * policy.scale], dim=-1)
     window = policy.command_history

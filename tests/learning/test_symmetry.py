@@ -67,7 +67,7 @@ def _mirrored_pair(env: DribbleEnv) -> None:
     qvel[:, cv : cv + 6] = 0.0
     qvel[0, cv : cv + 2], qvel[1, cv : cv + 2] = torch.tensor([0.4, -0.3]), torch.tensor([0.4, 0.3])
     w.backend.set_state(torch.arange(2), qpos, qvel, time=w.backend.sim_time.clone())
-    env.gait_index[1] = torch.remainder(env.gait_index[0] + 0.5, 1.0)  # the mirrored trot: half a period on
+    env.state.gait_index[1] = torch.remainder(env.state.gait_index[0] + 0.5, 1.0)  # the mirrored trot: half a period on
     env.reset_history()
 
 

@@ -127,7 +127,7 @@ def test_ball_too_far_terminates_and_resets_the_guidance_integral() -> None:
     env = make_env(2, **quiet_cfg())
     for _ in range(3):
         env.step(torch.zeros(2, 12))
-    assert env.integral_w.abs().sum() > 0
+    assert env.state.integral_w.abs().sum() > 0
     qpos = env.world.backend.qpos.clone()
     qpos[1, env.world.index.ball_qpos.start] += 5.0
     env.world.backend.set_state(torch.arange(2), qpos, env.world.backend.qvel.clone(),
@@ -135,7 +135,7 @@ def test_ball_too_far_terminates_and_resets_the_guidance_integral() -> None:
     _, _, dones, extras = env.step(torch.zeros(2, 12))
     assert dones.tolist() == [False, True] and not extras["time_outs"].any()
     assert extras["log"]["Episode_Termination/ball_too_far"] == 1.0
-    assert env.integral_w[1].abs().sum() == 0 and env.integral_w[0].abs().sum() > 0
+    assert env.state.integral_w[1].abs().sum() == 0 and env.state.integral_w[0].abs().sum() > 0
 
 
 def test_unstable_env_is_done_and_counted() -> None:
@@ -153,8 +153,8 @@ def test_shaping_off_returns_the_unshaped_reward() -> None:
     env = make_env(3, shaping=ShapingCfg(mode="off"))
     for _ in range(3):
         env.step(0.3 * torch.randn(3, 12))
-    unshaped = env.episode_sums[-2]
-    torch.testing.assert_close(env.episode_sums[-1], unshaped)
+    unshaped = env.state.episode_sums[-2]
+    torch.testing.assert_close(env.state.episode_sums[-1], unshaped)
     # the shaped form of each mode against the unshaped reward on a hand-set state:
     # tests/tasks/test_wiring.py (shaping per mode)
 

@@ -175,7 +175,7 @@ def test_the_ball_touching_the_trunk_ends_the_episode_only_under_the_released_ru
     assert ("ball_body_contact" in env.reward_table.names) != ball_contact_ends
     if not ball_contact_ends:  # the penalty term saw the contact in env 0 only
         row = env.reward_table.row("ball_body_contact")
-        assert env.episode_sums[row, 0].item() == 1.0 and env.episode_sums[row, 1].item() == 0.0
+        assert env.state.episode_sums[row, 0].item() == 1.0 and env.state.episode_sums[row, 1].item() == 0.0
     # a fall ends it under both rules
     done, log = _ends(env, _trunk_down)
     assert done and log["Episode_Termination/illegal_contact"] == 1.0
@@ -242,10 +242,10 @@ def test_the_env_shapes_with_each_modes_form_on_a_hand_set_state(mode: str) -> N
     qpos[1, c : c + 2] = qpos[1, w.index.base_qpos.start : w.index.base_qpos.start + 2] + 1.5
     w.backend.set_state(torch.arange(2), qpos, qvel, time=w.backend.sim_time.clone())
     env.reset_history()
-    before = env.episode_sums.clone()
+    before = env.state.episode_sums.clone()
     _, reward, dones, _ = env.step(torch.zeros(2, 12))
     assert not dones.any()
-    unshaped = (env.episode_sums - before)[-2].double()
+    unshaped = (env.state.episode_sums - before)[-2].double()
     feet_xy = state(w).foot_pos_w[..., :2].double()
     targets = env.guidance_state["foot_targets_w"].double()
     distance = (feet_xy - targets).norm(dim=-1)
@@ -300,7 +300,7 @@ def test_foot_targets_are_the_raibert_heuristic_of_v_ref_in_the_yaw_frame() -> N
     v_ref_yaw = torch.stack([c * v_ref_w[:, 0] + s * v_ref_w[:, 1], -s * v_ref_w[:, 0] + c * v_ref_w[:, 1]], dim=-1)
     front = torch.tensor([1.0, 1.0, -1.0, -1.0], dtype=torch.float64)  # FR, FL, RR, RL
     left = torch.tensor([-1.0, 1.0, -1.0, 1.0], dtype=torch.float64)
-    phase = (1.0 - 2.0 * foot_indices(env.gait_index, gait).double()).abs() - 0.5
+    phase = (1.0 - 2.0 * foot_indices(env.state.gait_index, gait).double()).abs() - 0.5
     half_period = gait.duration / gait.frequency_hz
     yaw_rate = state(w).base_ang_vel_b[:, 2].double()
     x = 0.225 * front + phase * v_ref_yaw[:, :1] * half_period

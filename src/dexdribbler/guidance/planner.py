@@ -122,7 +122,7 @@ class GuidedPolicy:
             command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain)
         else:
             v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
-            command = planner_command(v_ref_w, yaw, env.ball_observed_b, self.yaw_gain)
+            command = planner_command(v_ref_w, yaw, env.state.ball_observed_b, self.yaw_gain)
         scaled = command * self.scale
         fresh = (env.episode_length_buf == 0) | ~self._started
         self.command_history = torch.cat([self.command_history[:, 1:], scaled[:, None]], dim=1)

@@ -76,16 +76,18 @@ REWARD_TERMS = (
     reward_term(-0.02, R.lin_vel_z, lambda c: R.lin_vel_z(c.s.base_lin_vel_b)),
     reward_term(-1e-4, R.torques, lambda c: R.torques(c.s.joint_torque)),
     reward_term(-0.05, R.dof_pos, lambda c: R.dof_pos(c.s.joint_pos, c.env.default_joint_pos)),
-    reward_term(-2.5e-7, R.dof_acc, lambda c: R.dof_acc(c.s.joint_vel, c.env.last_joint_vel, c.env.dt_s)),
+    reward_term(-2.5e-7, R.dof_acc, lambda c: R.dof_acc(c.s.joint_vel, c.state.last_joint_vel, c.env.dt_s)),
     reward_term(-1e-4, R.dof_vel, lambda c: R.dof_vel(c.s.joint_vel)),
-    reward_term(-0.01, R.action_rate, lambda c: R.action_rate(c.actions, c.env.last_action)),
+    reward_term(-0.01, R.action_rate, lambda c: R.action_rate(c.actions, c.state.last_action)),
     reward_term(
-        -0.1, R.action_smoothness_1, lambda c: R.action_smoothness_1(c.target, c.env.last_target, c.env.last_action)
+        -0.1,
+        R.action_smoothness_1,
+        lambda c: R.action_smoothness_1(c.target, c.state.last_target, c.state.last_action),
     ),
     reward_term(
         -0.1,
         R.action_smoothness_2,
-        lambda c: R.action_smoothness_2(c.target, c.env.last_target, c.env.last_last_target, c.env.last_action),
+        lambda c: R.action_smoothness_2(c.target, c.state.last_target, c.state.last_last_target, c.state.last_action),
     ),
     reward_term(-10.0, R.dof_pos_limits, lambda c: R.dof_pos_limits(c.s.joint_pos, c.env.soft_low, c.env.soft_high)),
     # not in the DribbleBot set (0 in every preset):
@@ -166,7 +168,7 @@ class RewardCfg:
 
 POLICY_TERMS = (
     *PROPRIOCEPTIVE_TERMS,
-    ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m", get=lambda c: c.env.ball_observed_b),
+    ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m", get=lambda c: c.state.ball_observed_b),
     ObsTerm("command_yaw", 2, 1.0, 0.0, "m/s", get=lambda c: rotate_yaw_inverse(c.s.yaw, c.env.command_w)),
 )
 """The 49-value step observation, in order (released code, notes section 3): the observed ball
@@ -188,7 +190,7 @@ def critic_terms(policy_terms: tuple[ObsTerm, ...], lags: int, dr_layout: list[t
     """The step observation without noise, then the privileged state (76 values for Go1): body
     velocities and height, the ball's true state at lags 0..``lags - 1``, the DR parameters."""
     ball = [ObsTerm(f"ball_pos_vel_b_lag{k}", 6, unit="m, m/s") for k in range(lags)]
-    ball[0] = ObsTerm(ball[0].name, 6, unit="m, m/s", get=lambda c: c.env.ball_history_b.flatten(1))
+    ball[0] = ObsTerm(ball[0].name, 6, unit="m, m/s", get=lambda c: c.state.ball_history_b.flatten(1))
     return without_noise(policy_terms) + body_terms() + tuple(ball) + dr_terms(dr_layout)
 
 
@@ -218,7 +220,9 @@ def supervise(env, s, reward: torch.Tensor, feet_idx: torch.Tensor) -> tuple[tor
     the step's guidance figures (``integral_w`` the new integral, ``vel_error``, ``foot_error``,
     ``factor``) and what the viewer draws."""
     cfg = env.cfg
-    integral_w = integrate_relative_velocity(env.integral_w, s.ball_vel_w[:, :2], s.base_lin_vel_w[:, :2], env.dt_s)
+    integral_w = integrate_relative_velocity(
+        env.state.integral_w, s.ball_vel_w[:, :2], s.base_lin_vel_w[:, :2], env.dt_s
+    )
     v_ref_w = reference_velocity(
         cfg.guidance, s.ball_pos_w[:, :2], s.ball_vel_w[:, :2], s.base_pos_w[:, :2], s.base_lin_vel_w[:, :2],
         integral_w, env.command_w,

@@ -11,23 +11,25 @@ inside ``step``.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from dexdribbler.sim.scene import column_selector, foot_signs
-from dexdribbler.sim.state import Kinematics, Snapshot, snapshot_fields
+from dexdribbler.sim.state import Kinematics, Snapshot
 from dexdribbler.sim.world import World
 from dexdribbler.tasks import dribbling as D
 from dexdribbler.tasks import rewards as R
-from dexdribbler.tasks import terminations as T
 from dexdribbler.tasks.actions import JointPositionAction
 from dexdribbler.tasks.commands import kickoff, sample_commands
 from dexdribbler.tasks.config import DribbleEnvCfg
-from dexdribbler.tasks.gait import advance_gait_index, desired_contact_states, foot_indices
+from dexdribbler.tasks.gait import desired_contact_states, foot_indices
 from dexdribbler.tasks.observation_groups import ObservationGroups
-from dexdribbler.tasks.observations import PrivilegedParams, ball_pos_in_body
+from dexdribbler.tasks.observations import PrivilegedParams
+from dexdribbler.tasks.step import after_physics
+from dexdribbler.tasks.task_state import TaskState
 from dexdribbler.tasks.terms import ObsTerm, RewardTable, StepContext
 from dexdribbler.utils.compile import MaybeCompiled
 from dexdribbler.utils.rotations import rotate_yaw, rotate_yaw_inverse
@@ -92,7 +94,7 @@ class DribbleEnv(VecEnv):
         self.max_episode_length = math.ceil(cfg.episode_length_s / self.dt_s)
         self.command_interval = max(1, round(cfg.commands.resample_interval_s / self.dt_s))
         self.generator = torch.Generator().manual_seed(seed)
-        dev, nj = self.device, self.robot.num_joints
+        dev = self.device
         self.action = JointPositionAction(cfg.actions, self.robot, dev)
         """The action mapping (``tasks/actions.py``)."""
         self.default_joint_pos = self.action.default_joint_pos
@@ -117,18 +119,6 @@ class DribbleEnv(VecEnv):
         z = lambda *shape: torch.zeros(*shape, device=dev)  # noqa: E731
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.command_w = z(n, 2)
-        self.gait_index = z(n)
-        self.integral_w = z(n, 2)
-        self.last_action = z(n, nj)
-        self.last_last_action = z(n, nj)
-        self.last_target = self.default_joint_pos.expand(n, nj).clone()
-        self.last_last_target = self.last_target.clone()
-        self.last_joint_vel = z(n, nj)
-        lag = cfg.observations.vision_lag_steps
-        self.ball_history_b = z(n, lag + 1, 6)
-        """(N, lag + 1, 6) the ball's position and velocity (body frame) of the last lag + 1 steps, newest first."""
-        self.ball_observed_b = z(n, 3)
-        """(N, 3) the ball position the policy sees: the lagged one of the last camera frame, z = 0."""
         self.frame_rate = z(n)
         self.command_scale = 1.0
         """Factor on the command ranges of new commands (a command curriculum sets it; 1: the full ranges)."""
@@ -139,12 +129,15 @@ class DribbleEnv(VecEnv):
         """The computed reward terms (scale not 0) and their weights."""
         self.tracking_row = self.reward_table.row(self.tracking_term)
         """The row of :attr:`tracking_term` among the stacked terms."""
-        self.episode_sums = z(len(self.reward_table.names) + 2, n)  # term-major: computed terms, unshaped, shaped
+        self.state = TaskState.zeros(
+            n, self.default_joint_pos, cfg.observations.vision_lag_steps, len(self.reward_table.names) + 2
+        )
+        """What the task carries from step to step (``tasks/task_state.py``)."""
         self.extras: dict[str, object] = {}
         self._latest: dict[str, torch.Tensor] = {}
         self.privileged = PrivilegedParams(self.world, self.dt_s, dev)
         """The DR parameters as the privileged observation, with the ball prediction gains of each env's drag."""
-        self._after_physics_math = MaybeCompiled(self._after_physics, compile_math, "DribbleEnv._after_physics")
+        self._after_physics_math = MaybeCompiled(partial(after_physics, self), compile_math, "tasks.step.after_physics")
         self.reset_all()
 
     tracking_term = "dribbling_ball_vel"
@@ -186,7 +179,7 @@ class DribbleEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg
         actions = self.action.clip(actions)
-        target = self.action.targets(self.last_action if cfg.actions.lag_steps else actions)
+        target = self.action.targets(self.state.last_action if cfg.actions.lag_steps else actions)
         unstable_np = self.world.step(target.to(self.world.device, torch.float64))
         self.episode_length_buf += 1
         unstable = self._none_unstable
@@ -203,12 +196,7 @@ class DribbleEnv(VecEnv):
         time_out = causes["time_out"]
         if not cfg.terminations.ball_too_far_is_failure:  # a restart that PPO bootstraps
             time_out = time_out | causes.get("ball_too_far", torch.zeros_like(time_out))
-        # the last step's buffers become the step before's: swapped, then overwritten
-        self.last_last_action, self.last_action = self.last_action, self.last_last_action
-        self.last_action.copy_(actions)
-        self.last_last_target, self.last_target = self.last_target, self.last_last_target
-        self.last_target.copy_(target)
-        self.last_joint_vel.copy_(s.joint_vel)
+        self.state.record_step(actions, target, s.joint_vel)
         resample = (self.episode_length_buf % self.command_interval == 0) & ~dones
         if resample.any():
             self._resample_commands(resample.nonzero().squeeze(-1))
@@ -232,36 +220,6 @@ class DribbleEnv(VecEnv):
             obs = self._observations(s, add_to_history=True, feet_idx=feet_idx, started=reset_ids)
         self.extras = {"time_outs": time_out, "log": log}
         return obs, reward, dones, self.extras
-
-    def _after_physics(
-        self,
-        inputs: tuple,
-        actions: torch.Tensor,
-        target: torch.Tensor,
-        unstable: torch.Tensor,
-        arrived: torch.Tensor,
-    ) -> tuple[Tensors, torch.Tensor, torch.Tensor, torch.Tensor, Tensors, Tensors]:
-        """The whole-batch tensor work after the physics (the env may compile it): the snapshot
-        (``inputs``: ``World.snapshot_inputs``), the gait clock, the reward with guidance and
-        shaping, the termination causes (``unstable`` from the world; timeouts only where no
-        failure), the episode sums and the ball's lag buffer (``arrived``: camera frames).
-        Returns the snapshot's fields, the feet's gait indices, the reward, the episode ends, the
-        causes and the step's metrics."""
-        cfg = self.cfg
-        values = snapshot_fields(*inputs)
-        s = Snapshot(**values)
-        self.gait_index.copy_(advance_gait_index(self.gait_index, self.dt_s, cfg.gait.frequency_hz))
-        feet_idx = foot_indices(self.gait_index, cfg.gait)
-        reward, stacked, guidance = self._reward(s, actions, target, feet_idx)
-        ctx = StepContext(self, s, feet_idx)
-        causes = {t.name: t.func(ctx) for t in self.termination_terms} | {"unstable": unstable}
-        failed = torch.stack(list(causes.values())).any(dim=0)
-        causes["time_out"] = T.timeout(self.episode_length_buf, self.max_episode_length) & ~failed
-        # episode sums of every term, the unshaped and the shaped reward: one (T + 2, N) add
-        self.episode_sums.add_(torch.cat([stacked, guidance["unshaped"][None], reward[None]]))
-        self._push_ball_history(s, arrived)
-        metrics = self._metrics(s, stacked, guidance)
-        return values, feet_idx, reward, failed | causes["time_out"], causes, metrics
 
     def _resample_commands(self, ids: torch.Tensor) -> None:
         """New commands for ``ids`` (every ``commands.resample_interval_s`` and at episode starts)."""
@@ -289,18 +247,10 @@ class DribbleEnv(VecEnv):
         reward = R.combine_stacked(stacked, table.positive_w, table.negative_w, rc.negative_sigma,
                                    rc.combination == "additive")  # fmt: skip
         shaped, guidance, self._latest = D.supervise(self, s, reward, feet_idx)
-        self.integral_w.copy_(guidance.pop("integral_w"))
+        self.state.integral_w.copy_(guidance.pop("integral_w"))
         return shaped, stacked, {**guidance, "unshaped": reward}
 
     # ------------------------------------------------------------------ observations
-    def _push_ball_history(self, s: Snapshot, arrived: torch.Tensor) -> None:
-        """The ball's state now enters the lag buffer; where a camera frame ``arrived``, the
-        observed ball becomes the lagged one."""
-        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)
-        self.ball_history_b.copy_(torch.cat([current[:, None], self.ball_history_b[:, :-1]], dim=1))
-        lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])
-        self.ball_observed_b.copy_(torch.where(arrived[:, None], lagged, self.ball_observed_b))
-
     def observe_command(self) -> None:
         """Write the current command into the newest step of the policy history (an experiment
         or a viewer that sets ``command_w`` between steps: the env wrote the previous one)."""
@@ -318,7 +268,7 @@ class DribbleEnv(VecEnv):
     ) -> TensorDict:
         """The observation groups; ``started``: the envs whose episodes start now (default:
         those at episode step 0), whose history is filled with this observation."""
-        feet_idx = foot_indices(self.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
+        feet_idx = foot_indices(self.state.gait_index, self.cfg.gait) if feet_idx is None else feet_idx
         ctx = StepContext(self, s, feet_idx, params=self.privileged.read())
         started = self.episode_length_buf == 0 if started is None else started
         return self.observations.compute(ctx, add_to_history, started)
@@ -332,28 +282,15 @@ class DribbleEnv(VecEnv):
 
     def _reset_buffers(self, ids: torch.Tensor, s: Kinematics) -> None:
         self.episode_length_buf[ids] = 0
-        self.gait_index[ids] = 0.0
-        self.integral_w[ids] = 0.0
-        self.last_action[ids] = 0.0
-        self.last_last_action[ids] = 0.0
-        self.last_target[ids] = self.default_joint_pos
-        self.last_last_target[ids] = self.default_joint_pos
-        self.last_joint_vel[ids] = 0.0
-        self.episode_sums[:, ids] = 0.0
+        self.state.reset(ids, self.default_joint_pos)
         rate = self.world.randomizer.params.camera_frame_rate[:, 0]
         self.frame_rate.copy_(torch.from_numpy(rate))
-        self._fill_ball_buffers(ids, s)
-
-    def _fill_ball_buffers(self, ids: torch.Tensor, s: Kinematics) -> None:
-        """Every lag slot and the observed ball of ``ids`` = the ball's state now."""
-        current = torch.cat([s.ball_pos_b, s.ball_vel_b], dim=-1)[ids]
-        self.ball_history_b[ids] = current[:, None].expand(-1, self.ball_history_b.shape[1], -1)
-        self.ball_observed_b[ids] = ball_pos_in_body(current[:, :3])
+        self.state.fill_ball(ids, s.ball_pos_b, s.ball_vel_b)
 
     def _episode_log(self, ids: torch.Tensor, causes: dict[str, torch.Tensor]) -> dict[str, float]:
         seconds = (self.episode_length_buf[ids].float() * self.dt_s).clamp_min(self.dt_s)
         names = [*self.reward_table.names, "unshaped_reward", "total_reward"]
-        means = (self.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
+        means = (self.state.episode_sums[:, ids] / seconds).mean(dim=1).tolist()
         log = {f"Episode_Reward/{k}": v for k, v in zip(names, means, strict=True)}
         log["Episode/length_s"] = float(seconds.mean())
         # every cause ends the episode: its envs are all among ``ids``, so count over all envs
@@ -372,7 +309,7 @@ class DribbleEnv(VecEnv):
         observation (after an external edit of the world state, e.g. by an experiment)."""
         s = self.world.kinematics(self.device)
         ids = torch.arange(self.num_envs, device=self.device)
-        self._fill_ball_buffers(ids, s)
+        self.state.fill_ball(ids, s.ball_pos_b, s.ball_vel_b)
         saved = self.episode_length_buf.clone()
         self.episode_length_buf[ids] = 0
         self._observations(s, add_to_history=False)

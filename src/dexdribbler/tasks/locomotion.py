@@ -133,8 +133,8 @@ REWARD_TERMS = (
     reward_term(-0.05, ang_vel_xy, lambda c: ang_vel_xy(c.s.base_ang_vel_b)),
     reward_term(-1.0, R.orientation, lambda c: R.orientation(c.s.projected_gravity_b)),
     reward_term(-1e-4, R.torques, lambda c: R.torques(c.s.joint_torque)),
-    reward_term(-2.5e-7, R.dof_acc, lambda c: R.dof_acc(c.s.joint_vel, c.env.last_joint_vel, c.env.dt_s)),
-    reward_term(-0.01, R.action_rate, lambda c: R.action_rate(c.actions, c.env.last_action)),
+    reward_term(-2.5e-7, R.dof_acc, lambda c: R.dof_acc(c.s.joint_vel, c.state.last_joint_vel, c.env.dt_s)),
+    reward_term(-0.01, R.action_rate, lambda c: R.action_rate(c.actions, c.state.last_action)),
     reward_term(
         -1.0,
         R.collision,

@@ -29,7 +29,7 @@ PROPRIOCEPTIVE_TERMS = (
     ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),
     ObsTerm("joint_pos_rel", 12, 1.0, 0.01, "rad", get=lambda c: c.s.joint_pos - c.env.default_joint_pos),
     ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s", get=lambda c: c.s.joint_vel),
-    ObsTerm("last_action", 12, 1.0, 0.0, "-", get=lambda c: c.env.last_action),
+    ObsTerm("last_action", 12, 1.0, 0.0, "-", get=lambda c: c.state.last_action),
     ObsTerm("gait_clock", 4, 1.0, 0.0, "-", get=lambda c: clock_inputs(c.feet_idx)),
     ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad", get=lambda c: c.s.yaw[:, None]),
 )

@@ -56,6 +56,11 @@ class StepContext:
     desired_contact: torch.Tensor | None = None
     params: torch.Tensor | None = None
 
+    @property
+    def state(self) -> Any:
+        """The task's state between steps (``env.state``, ``tasks/task_state.py``)."""
+        return self.env.state
+
 
 @dataclass(frozen=True)
 class RewardTerm:
