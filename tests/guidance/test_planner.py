@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDict
 
 from dexdribbler.eval.common import load_eval_policy, make_eval_env, resolve_policy_spec
-from dexdribbler.guidance.planner import SHARED_SLOTS, GuidedPolicy, planner_command
+from dexdribbler.guidance.planner import GuidedPolicy, planner_command
 from dexdribbler.learning.runner import Trainer
 from tests.learning.helpers import tiny_cfg
 
@@ -49,9 +49,10 @@ def test_the_walker_sees_the_shared_slots_and_the_planner_command(walker: Path) 
     yaw = env.history[:, -1, 43]
     command = planner_command(v_ref_w, yaw, env.state.ball_observed_b, policy.yaw_gain)
     torch.testing.assert_close(policy.command, command)
-    newest = torch.cat([env.history[:, -1, :SHARED_SLOTS], command * policy.scale], dim=-1)
+    assert policy.shared == 44 and policy.yaw_slot == 43  # the Go1's layout (docs/learning.md)
+    newest = torch.cat([env.history[:, -1, : policy.shared], command * policy.scale], dim=-1)
     window = policy.command_history
-    rebuilt = torch.cat([env.history[..., :SHARED_SLOTS], window], dim=-1)
+    rebuilt = torch.cat([env.history[..., : policy.shared], window], dim=-1)
     torch.testing.assert_close(rebuilt[:, -1], newest)
     expected = policy.walker(TensorDict({"policy": rebuilt.reshape(4, -1)}, batch_size=[4]))
     torch.testing.assert_close(actions, expected)

@@ -39,9 +39,10 @@ def test_commands_range_and_dead_zone() -> None:
 
 
 def test_policy_observation_is_49_values() -> None:
-    assert width(D.POLICY_TERMS) == 49
-    assert D.POLICY_TERMS[0].name == "projected_gravity_b"
-    assert next(t for t in D.POLICY_TERMS if t.name == "joint_vel").scale == 0.05
+    go1 = D.policy_terms(12, 4)
+    assert width(go1) == 49 and width(D.policy_terms(10, 2)) == 3 + 30 + 2 + 1 + 5  # a biped's
+    assert go1[0].name == "projected_gravity_b"
+    assert next(t for t in go1 if t.name == "joint_vel").scale == 0.05
 
 
 def test_predicted_ball_positions_follow_the_drag_model() -> None:

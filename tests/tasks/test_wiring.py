@@ -13,7 +13,7 @@ from dexdribbler.guidance.shaping import ShapingCfg
 from dexdribbler.sim.randomization import DomainRandCfg
 from dexdribbler.sim.world import WorldCfg
 from dexdribbler.tasks.config import DribbleEnvCfg, ObservationCfg
-from dexdribbler.tasks.dribbling import POLICY_TERMS, RewardCfg, RewardScales
+from dexdribbler.tasks.dribbling import RewardCfg, RewardScales
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.terminations import TerminationCfg
 from tests.sim.helpers import state
@@ -209,7 +209,7 @@ def test_policy_noise_has_each_terms_amplitude_and_the_other_groups_none() -> No
     estimator = torch.stack([env.get_observations()["estimator"].clone() for _ in range(3)])
     spread = (draws.amax(dim=0) - draws.amin(dim=0)).amax(dim=0) / 2  # half-width per value
     start = 0
-    for term in POLICY_TERMS:
+    for term in env.policy_terms:
         half = spread[start : start + term.width]
         noise = DOCUMENTED_NOISE[term.name]
         # uniform in [-n, n]: 300 draws reach within 2 % of the edges

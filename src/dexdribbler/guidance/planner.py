@@ -37,9 +37,6 @@ from dexdribbler.utils.rotations import rotate_yaw_inverse
 PREFIX = "guided:"
 PUSHER = "pusher:"
 PLANNERS = ("guidance", "behind-ball")
-SHARED_SLOTS = 44
-"""Slots 0-43 of a step observation (gravity, joints, last action, gait clock, yaw) mean the
-same in both tasks (``docs/learning.md``)."""
 
 
 def planner_command(v_ref_w: torch.Tensor, yaw: torch.Tensor, ball_b: torch.Tensor, yaw_gain: float) -> torch.Tensor:
@@ -104,7 +101,13 @@ class GuidedPolicy:
         shell = LocomotionEnv(locomotion_cfg("flat"), 1, seed=0)
         self.env = env
         self.walker = restore_actor(state, shell, source, str(env.device))
-        self.scale = shell.obs_scale[SHARED_SLOTS : shell.step_obs_dim].to(env.device)
+        # the leading slots (gravity, joints, last action, gait clock, yaw; Go1: 0-43) mean the same
+        # in both tasks (docs/learning.md): they end with the body yaw
+        self.yaw_slot = dict(env.observation_layout()["policy_step"])["body_yaw_w"].start
+        """The slot of the body yaw in a step observation."""
+        self.shared = self.yaw_slot + 1
+        """The number of leading slots both tasks share."""
+        self.scale = shell.obs_scale[self.shared : shell.step_obs_dim].to(env.device)
         self.history_length = shell.cfg.observations.history_length
         shell.close()
         if env.cfg.observations.history_length != self.history_length:
@@ -116,7 +119,7 @@ class GuidedPolicy:
 
     def __call__(self, obs: TensorDict) -> torch.Tensor:
         env = self.env
-        yaw = env.history[:, -1, 43] / env.obs_scale[43]
+        yaw = env.history[:, -1, self.yaw_slot] / env.obs_scale[self.yaw_slot]
         if self.planner == "behind-ball":
             s = env.world.snapshot(env.device)
             command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain)
@@ -129,7 +132,7 @@ class GuidedPolicy:
         self.command_history[fresh] = scaled[fresh, None].expand(-1, self.history_length, -1)
         self._started[:] = True
         self.command = command
-        walker_obs = torch.cat([env.history[..., :SHARED_SLOTS], self.command_history], dim=-1)
+        walker_obs = torch.cat([env.history[..., : self.shared], self.command_history], dim=-1)
         with torch.inference_mode():
             return self.walker(TensorDict({"policy": walker_obs.reshape(env.num_envs, -1)}, batch_size=[env.num_envs]))
 

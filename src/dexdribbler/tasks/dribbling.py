@@ -9,7 +9,7 @@ scale and the control period dt, combined as the released code did,
 
 then shaped by the guidance (DexDribbler only, ``guidance/shaping.py``). Terms of scale 0
 are not computed. Policy step observation (49 values, paper Sec. "State Definition"): the
-shared proprioceptive blocks (``observations.PROPRIOCEPTIVE_TERMS``), the observed ball
+shared proprioceptive blocks (``observations.proprioceptive_terms``), the observed ball
 position in the body frame and the ball-velocity command in the yaw frame.
 """
 
@@ -26,7 +26,7 @@ from dexdribbler.guidance.shaping import shape, shaping_factor
 from dexdribbler.sim.state import Snapshot
 from dexdribbler.tasks import rewards as R
 from dexdribbler.tasks import terminations as T
-from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms, predict_with_gains
+from dexdribbler.tasks.observations import body_terms, predict_with_gains, proprioceptive_terms
 from dexdribbler.tasks.terms import ObsTerm, StepContext, TerminationTerm, reward_term, scales_config, without_noise
 from dexdribbler.utils.rotations import rotate_yaw_inverse
 from dexdribbler.utils.vectors import planar_norm
@@ -166,13 +166,14 @@ class RewardCfg:
             raise ValueError(f"--env.rewards.soft-joint-limit must be in (0, 1], got {self.soft_joint_limit}")
 
 
-POLICY_TERMS = (
-    *PROPRIOCEPTIVE_TERMS,
-    ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m", get=lambda c: c.state.ball_observed_b),
-    ObsTerm("command_yaw", 2, 1.0, 0.0, "m/s", get=lambda c: rotate_yaw_inverse(c.s.yaw, c.env.command_w)),
-)
-"""The 49-value step observation, in order (released code, notes section 3): the observed ball
-(lagged, z = 0) and the ball command in the yaw frame after the shared blocks."""
+def policy_terms(num_joints: int, num_feet: int) -> tuple[ObsTerm, ...]:
+    """The step observation, in order (released code, notes section 3; Go1: 49 values): the
+    shared blocks, then the observed ball (lagged, z = 0) and the ball command in the yaw frame."""
+    return (
+        *proprioceptive_terms(num_joints, num_feet),
+        ObsTerm("ball_pos_b", 3, 1.0, 0.05, "m", get=lambda c: c.state.ball_observed_b),
+        ObsTerm("command_yaw", 2, 1.0, 0.0, "m/s", get=lambda c: rotate_yaw_inverse(c.s.yaw, c.env.command_w)),
+    )
 
 
 def dr_terms(dr_layout: list[tuple[str, int]]) -> tuple[ObsTerm, ...]:

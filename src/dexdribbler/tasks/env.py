@@ -43,15 +43,15 @@ class DribbleEnv(VecEnv):
     The task itself is declared in ``tasks/dribbling.py`` (reward terms, observation groups,
     the dynamic supervision). A task that shares the world, actions, gait clock and
     observation machinery (e.g. ``tasks/locomotion.py``) subclasses it with its own
-    declarations (:attr:`reward_terms`, :attr:`policy_terms`, :meth:`critic_terms`,
+    declarations (:attr:`reward_terms`, :attr:`step_terms`, :meth:`critic_terms`,
     :meth:`estimator_terms`, :meth:`_reward_scales`) and the hooks it changes
     (:meth:`_reward`, :attr:`termination_terms`, :meth:`_metrics`, :meth:`_resample_commands`).
     """
 
     reward_terms = D.REWARD_TERMS
     """The reward terms, in row order (scales from :meth:`_reward_scales`)."""
-    policy_terms = D.POLICY_TERMS
-    """The step observation's blocks, in order."""
+    step_terms = staticmethod(D.policy_terms)
+    """(joints, feet) -> the step observation's blocks, in order (:attr:`policy_terms` for this robot)."""
     termination_terms = D.TERMINATION_TERMS
     """The failure causes (the env adds ``unstable`` and ``time_out``)."""
     _metrics = D.metrics
@@ -107,6 +107,8 @@ class DribbleEnv(VecEnv):
         # contact columns as slices where they are evenly spaced (a view, not a gather, per step)
         self.penalty_idx = column_selector(self.world.index.penalty_contact_idx, dev)
         self.termination_idx = column_selector(self.world.index.termination_contact_idx, dev)
+        self.policy_terms = self.step_terms(self.robot.num_joints, len(self.robot.foot_sites))
+        """The step observation's blocks for this robot."""
         dr_layout = self.world.dr_params.layout()
         self.observations = ObservationGroups(
             self.policy_terms, self.critic_terms(dr_layout), self.estimator_terms(dr_layout), cfg.observations,

@@ -37,15 +37,17 @@ from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.dribbling import dr_terms
 from dexdribbler.tasks.env import DribbleEnv, Tensors
 from dexdribbler.tasks.gait import desired_contact_states
-from dexdribbler.tasks.observations import PROPRIOCEPTIVE_TERMS, body_terms
+from dexdribbler.tasks.observations import body_terms, proprioceptive_terms
 from dexdribbler.tasks.terms import ObsTerm, StepContext, TerminationTerm, reward_term, scales_config, without_noise
 from dexdribbler.utils.vectors import planar_norm
 
-LOCOMOTION_TERMS = (
-    *PROPRIOCEPTIVE_TERMS,
-    ObsTerm("velocity_command_yaw", 3, 1.0, 0.0, "m/s, m/s, rad/s", get=lambda c: c.env.velocity_command),
-)
-"""The 47-value locomotion step observation."""
+
+def locomotion_policy_terms(num_joints: int, num_feet: int) -> tuple[ObsTerm, ...]:
+    """The locomotion step observation (Go1: 47 values): the shared blocks, then the velocity command."""
+    return (
+        *proprioceptive_terms(num_joints, num_feet),
+        ObsTerm("velocity_command_yaw", 3, 1.0, 0.0, "m/s, m/s, rad/s", get=lambda c: c.env.velocity_command),
+    )
 
 
 @dataclass(frozen=True)
@@ -241,7 +243,7 @@ class LocomotionEnv(DribbleEnv):
 
     cfg: LocomotionEnvCfg
     reward_terms = REWARD_TERMS
-    policy_terms = LOCOMOTION_TERMS
+    step_terms = staticmethod(locomotion_policy_terms)
     termination_terms = TERMINATION_TERMS
     tracking_term = "tracking_lin_vel"
 

@@ -2,7 +2,7 @@
 
 Per-step policy observation (released code, paper Sec. "State Definition"): projected gravity
 3, joint position - default 12, joint velocity x 0.05 12, last action 12, gait clock 4, body
-yaw 1 (:data:`PROPRIOCEPTIVE_TERMS`), then the task's own blocks (dribbling: the ball position
+yaw 1 (:func:`proprioceptive_terms`), then the task's own blocks (dribbling: the ball position
 in the body frame 3 (z = 0) and the ball-velocity command 2 in the yaw frame,
 ``tasks/dribbling.py``; the released code fed the command in the world frame: with the yaw
 observed the two carry the same information, and in the yaw frame it takes the columns of the
@@ -25,16 +25,18 @@ from dexdribbler.tasks.terms import ObsTerm
 if TYPE_CHECKING:
     from dexdribbler.sim.world import World
 
-PROPRIOCEPTIVE_TERMS = (
-    ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),
-    ObsTerm("joint_pos_rel", 12, 1.0, 0.01, "rad", get=lambda c: c.s.joint_pos - c.env.default_joint_pos),
-    ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s", get=lambda c: c.s.joint_vel),
-    ObsTerm("last_action", 12, 1.0, 0.0, "-", get=lambda c: c.state.last_action),
-    ObsTerm("gait_clock", 4, 1.0, 0.0, "-", get=lambda c: clock_inputs(c.feet_idx)),
-    ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad", get=lambda c: c.s.yaw[:, None]),
-)
-"""The 44 leading values of every task's step observation (released code, notes section 3):
-what a policy knows of its own body."""
+
+def proprioceptive_terms(num_joints: int, num_feet: int) -> tuple[ObsTerm, ...]:
+    """The leading values of every task's step observation (released code, notes section 3):
+    what a policy knows of its own body, 3 + 3 joints + feet + 1 values (Go1: 44)."""
+    return (
+        ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),
+        ObsTerm("joint_pos_rel", num_joints, 1.0, 0.01, "rad", get=lambda c: c.s.joint_pos - c.env.default_joint_pos),
+        ObsTerm("joint_vel", num_joints, 0.05, 0.1, "rad/s", get=lambda c: c.s.joint_vel),
+        ObsTerm("last_action", num_joints, 1.0, 0.0, "-", get=lambda c: c.state.last_action),
+        ObsTerm("gait_clock", num_feet, 1.0, 0.0, "-", get=lambda c: clock_inputs(c.feet_idx)),
+        ObsTerm("body_yaw_w", 1, 1.0, 0.03, "rad", get=lambda c: c.s.yaw[:, None]),
+    )
 
 
 def body_terms() -> tuple[ObsTerm, ...]:
