@@ -52,8 +52,8 @@ FAULTS = (
           'causes["time_out"] = T.timeout(env.episode_length_buf, env.max_episode_length) & failed',
           ("tests/tasks/test_wiring.py",)),
     # observation noise and groups
-    Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", 12, 0.05, 0.1, "rad/s",',
-          'ObsTerm("joint_vel", 12, 0.05, 0.0, "rad/s",', ("tests/tasks/test_wiring.py",)),
+    Fault("noise_removed", T + "observations.py", 'ObsTerm("joint_vel", num_joints, 0.05, 0.1, "rad/s",',
+          'ObsTerm("joint_vel", num_joints, 0.05, 0.0, "rad/s",', ("tests/tasks/test_wiring.py",)),
     Fault("noise_in_critic", T + "observation_groups.py", "critic = torch.cat([clean, concat(self.privileged, ctx)]",
           "critic = torch.cat([noisy, concat(self.privileged, ctx)]", ("tests/tasks/test_wiring.py",)),
     Fault("ball_lag_ignored", T + "task_state.py", "lagged = ball_pos_in_body(self.ball_history_b[:, -1, :3])",

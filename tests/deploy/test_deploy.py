@@ -176,7 +176,11 @@ def test_ctrl_c_ends_in_a_damping_stop_and_a_written_log(onnx_policy: Path, tmp_
     cmd = [sys.executable, "-m", "dexdribbler", "deploy", "--policy", str(onnx_policy), "--seconds", "20",
            "--robot", "sim-lockstep", "--realtime", "--log", str(log)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ})
-    time.sleep(6.0)
+    seen = []  # the runtime says when the robot is ready (a cold start of a fresh environment is slow)
+    while not (seen and seen[-1].startswith(b"deploy: robot sim-lockstep connected")):
+        seen.append(proc.stdout.readline())
+        assert seen[-1], b"".join(seen)  # the process ended before the robot was ready
+    time.sleep(3.0)  # the soft start and some policy steps
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out.decode()[-2000:]  # (the sim process robot ignores SIGINT: test_sim_process)
