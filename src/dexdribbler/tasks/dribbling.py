@@ -111,7 +111,7 @@ REWARD_TERMS = (
         lambda c: R.dribbling_ball_vel_linear(c.env.command_w, c.s.ball_vel_w, _rc(c).linear_min_speed_mps),
     ),
 )
-"""The dribbling reward terms with their default scales (notes section 5), in row order."""
+"""The dribbling reward terms with their default scales (``docs/references.md`` §5), in row order."""
 
 RewardScales = scales_config(
     "RewardScales", REWARD_TERMS, __name__, "Scale of every dribbling reward term (each multiplied by dt)."
@@ -167,7 +167,7 @@ class RewardCfg:
 
 
 def policy_terms(num_joints: int, num_feet: int) -> tuple[ObsTerm, ...]:
-    """The step observation, in order (released code, notes section 3; Go1: 49 values): the
+    """The step observation, in order (released code, ``docs/references.md`` §3; Go1: 49 values): the
     shared blocks, then the observed ball (lagged, z = 0) and the ball command in the yaw frame."""
     return (
         *proprioceptive_terms(num_joints, num_feet),

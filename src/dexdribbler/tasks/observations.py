@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 
 def proprioceptive_terms(num_joints: int, num_feet: int) -> tuple[ObsTerm, ...]:
-    """The leading values of every task's step observation (released code, notes section 3):
+    """The leading values of every task's step observation (released code, ``docs/references.md`` §3):
     what a policy knows of its own body, 3 + 3 joints + feet + 1 values (Go1: 44)."""
     return (
         ObsTerm("projected_gravity_b", 3, 1.0, 0.05, "1", get=lambda c: c.s.projected_gravity_b),

@@ -1,4 +1,4 @@
-"""Terminations (released code, notes section 6; the ball-speed check uses |v| on both signs).
+"""Terminations (released code, ``docs/references.md`` §6; the ball-speed check uses |v| on both signs).
 
 Each returns (N,) bool. A timeout is not a failure: the env reports it as ``time_outs`` so
 that PPO bootstraps the value there.
