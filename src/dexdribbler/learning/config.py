@@ -140,14 +140,21 @@ def stage_env() -> DribbleEnvCfg:
       over; 0 in the released set);
     - the shaping mode and estimator targets of the method (``preset``, :func:`method_env_cfg`).
     """
-    base = DribbleEnvCfg()
-    return dataclasses.replace(
-        base,
+    stage = dataclasses.replace(
+        DribbleEnvCfg(),
         kickoff=KickoffCfg(fraction=1.0),
         guidance=GuidanceCfg(max_speed_mps=1.0),
         rewards=RewardCfg(scales=RewardScales(tracking_lin_vel=2.0)),
-        shaping=dataclasses.replace(base.shaping, mode="preset"),
-        observations=dataclasses.replace(base.observations, estimator_targets="preset"),
+    )
+    return open_presets(stage)
+
+
+def open_presets(env: DribbleEnvCfg) -> DribbleEnvCfg:
+    """``env`` with the shaping mode and the estimator targets left to the method (``preset``)."""
+    return dataclasses.replace(
+        env,
+        shaping=dataclasses.replace(env.shaping, mode="preset"),
+        observations=dataclasses.replace(env.observations, estimator_targets="preset"),
     )
 
 
@@ -171,13 +178,7 @@ def method_env_cfg(method: str, env: DribbleEnvCfg) -> DribbleEnvCfg:
 def eval_env_cfg(method: str, terrain: str = "flat") -> DribbleEnvCfg:
     """The task's defaults on ``terrain`` with the switches of ``method`` (what evaluation,
     viewing and tests build a method's env from)."""
-    base = DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))
-    preset = dataclasses.replace(
-        base,
-        shaping=dataclasses.replace(base.shaping, mode="preset"),
-        observations=dataclasses.replace(base.observations, estimator_targets="preset"),
-    )
-    return method_env_cfg(method, preset)
+    return method_env_cfg(method, open_presets(DribbleEnvCfg(world=WorldCfg(terrain=TerrainCfg(name=terrain)))))
 
 
 AUTO_INIT = {"dribble": "pretrained:go1_locomotion_v1", "locomotion": None}
