@@ -190,7 +190,7 @@ class DribbleEnv(VecEnv):
             unstable[torch.as_tensor(unstable_np, device=self.device, dtype=torch.long)] = True
         # a new camera frame arrives with the env's frame rate (drawn here: no generator in compiled code)
         arrived = torch.rand(self.num_envs, generator=self.generator).to(self.device) < self.frame_rate
-        with self.timers.section("DribbleEnv._after_physics (state, reward, guidance, ends)"):
+        with self.timers.section("tasks.step.after_physics (state, reward, guidance, ends)"):
             fields_now, feet_idx, reward, dones, causes, metrics = self._after_physics_math(
                 self.world.snapshot_inputs(self.device), actions, target, unstable, arrived
             )

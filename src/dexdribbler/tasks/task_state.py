@@ -12,8 +12,8 @@ from dexdribbler.tasks.observations import ball_pos_in_body
 
 @dataclass
 class TaskState:
-    """Per-env buffers, float32 on the env's device (edited in place, never rebound, so that
-    the compiled step math sees the same tensors).
+    """Per-env buffers, float32 on the env's device, edited in place (only :meth:`record_step`
+    swaps the last and the second-to-last action and target buffers, instead of copying).
 
     Attributes:
         gait_index: (N,) gait phase in [0, 1) (``tasks/gait.py``).
