@@ -59,6 +59,21 @@ def test_the_walker_sees_the_shared_slots_and_the_planner_command(walker: Path) 
     env.close()
 
 
+def test_any_planner_commands_the_walker_through_act(walker: Path) -> None:
+    spec = resolve_policy_spec(f"guided:{walker}")
+    env = make_eval_env(spec, "flat", 3, seed=0, duration_s=1.0)
+    policy = load_eval_policy(spec, env, seed=0)
+    command = torch.tensor([[0.5, 0.0, 0.0], [0.0, -0.3, 0.2], [0.0, 0.0, 0.0]])
+    actions = policy.act(command)
+    torch.testing.assert_close(policy.command, command)
+    # a fresh episode's command window holds the first command throughout
+    torch.testing.assert_close(policy.command_history, (command * policy.scale)[:, None].expand(-1, 25, -1))
+    rebuilt = torch.cat([env.history[..., : policy.shared], policy.command_history], dim=-1)
+    torch.testing.assert_close(actions, policy.walker(TensorDict({"policy": rebuilt.reshape(3, -1)}, batch_size=[3])))
+    assert not torch.allclose(actions[0], actions[2])  # the command reaches the walker
+    env.close()
+
+
 def test_a_dribbling_policy_or_a_missing_file_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="does not exist"):
         resolve_policy_spec(f"guided:{tmp_path / 'none.pt'}")

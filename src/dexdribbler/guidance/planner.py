@@ -126,6 +126,12 @@ class GuidedPolicy:
         else:
             v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
             command = planner_command(v_ref_w, yaw, env.state.ball_observed_b, self.yaw_gain)
+        return self.act(command)
+
+    def act(self, command: torch.Tensor) -> torch.Tensor:
+        """The walker's joint actions under the locomotion ``command`` (N, 3): vx, vy (yaw
+        frame, m/s), yaw rate (rad/s); any planner, hand-made or learned, gives it."""
+        env = self.env
         scaled = command * self.scale
         fresh = (env.episode_length_buf == 0) | ~self._started
         self.command_history = torch.cat([self.command_history[:, 1:], scaled[:, None]], dim=1)
