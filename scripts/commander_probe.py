@@ -9,7 +9,7 @@ command a = (vx, vy yaw frame, yaw rate), clipped to [-1, 1], held for ``--repea
 (0.1 s at 5), from the simulator's state in the yaw frame (privileged: a teacher's view):
 ball position and velocity relative to the body, the ball command c, the body velocity and
 yaw rate, c - v_ball and the previous command (14 values, running-normalised). PPO (clip 0.2,
-5 epochs x 4 mini-batches, lr 3e-4, GAE gamma 0.97 per decision, lambda 0.95, entropy 0.003)
+5 epochs x 4 mini-batches, lr 3e-4, GAE gamma 0.97 per decision (``--gamma``), lambda 0.95, entropy 0.003)
 on the reward, summed over the held steps (x dt):
 
     r = 2 (|c| - |c - v_ball|)                            (a resting ball scores 0)
@@ -138,7 +138,7 @@ def train(args: argparse.Namespace) -> None:
         optimizer.load_state_dict(state["optimizer"])
         norm.__dict__.update(state["norm"])
         start = state["iteration"] + 1
-    gamma, lam = 0.97, 0.95
+    gamma, lam = args.gamma, 0.95
     t0 = time.time()
     with open(out / "curves.jsonl", "a") as curves:
         for it in range(start, args.iterations):
@@ -254,6 +254,7 @@ def main() -> None:
     t.add_argument("--steps", type=int, default=16, help="decisions per env and iteration")
     t.add_argument("--repeat", type=int, default=5, help="control steps a command is held")
     t.add_argument("--shape", type=float, default=1.0, help="weight of the behind-the-ball shaping")
+    t.add_argument("--gamma", type=float, default=0.97, help="discount per decision")
     t.add_argument("--seed", type=int, default=0)
     e = sub.add_parser("eval")
     e.add_argument("checkpoint")
