@@ -235,11 +235,13 @@ class CommanderPolicy:
 
 
 def evaluate(args: argparse.Namespace) -> None:
-    import dexdribbler.eval.experiments as experiments
+    from dexdribbler.eval.experiments import run_ate
 
-    experiments.load_eval_policy = lambda spec, env, seed: CommanderPolicy(args.checkpoint, env)  # the hook
+    spec = PolicySpec("commander", "zero", "dexdribbler")  # names it; the policy object is the commander's
     for terrain in args.terrains:
-        result = experiments.run_ate(PolicySpec("commander", "zero", "dexdribbler"), terrain, args.runs, args.seed)
+        result = run_ate(
+            spec, terrain, args.runs, args.seed, make_policy=lambda env: CommanderPolicy(args.checkpoint, env)
+        )
         print(f"{terrain}: ATE {result['mean_ate_mps']:.3f} m/s (mean command {result['mean_command_speed_mps']:.3f}), "
               f"falls {result['fall_fraction']:.2f}", flush=True)  # fmt: skip
 

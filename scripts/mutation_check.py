@@ -42,7 +42,7 @@ FAULTS = (
           "len(ids), self.cfg.commands, self.generator, self.command_scale, self.robot.speed_scale",
           "len(ids), self.cfg.commands, self.generator, self.command_scale", ("tests/tasks/test_robots.py",)),
     Fault("robot_ball_mass_range_unscaled", S + "randomization.py",
-          "if mass_factor != 1.0 and cfg.ball_mass_kg == PAPER_BALL_MASS_RANGE_KG:", "if False:",
+          "factor = nominal_mass_kg / PAPER_BALL_MASS_KG", "factor = 1.0",
           ("tests/tasks/test_robots.py",)),
     Fault("robot_passive_joints_not_reset", S + "world.py", "qpos[:, idx.robot_qpos] = self.standing_robot_qpos",
           "qpos[:, idx.joint_qpos] = self.standing_robot_qpos[np.r_[idx.joint_qpos] - idx.robot_qpos.start]",

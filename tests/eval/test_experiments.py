@@ -46,6 +46,26 @@ def test_same_seeds_same_numbers_and_same_commands_for_every_policy() -> None:
     assert np.array_equal(c.numpy(), ate_commands(8, 40.0, 10.0, seed=1).numpy())
 
 
+def test_a_policy_object_is_evaluated_as_its_named_twin_in_every_protocol() -> None:
+    from dexdribbler.policies import scripted_policy
+
+    made: list[int] = []
+
+    def make_random(env):  # a policy written in Python, here the scripted random one
+        made.append(env.num_envs)
+        return scripted_policy("random", env, seed=3)
+
+    zero, random = resolve_policy_spec("zero"), resolve_policy_spec("random")
+    args = dict(num_runs=3, seed=3, duration_s=1.0, interval_s=0.5)
+    built = run_ate(zero, "mid", **args, make_policy=make_random)
+    assert built["ate_mps"] == run_ate(random, "mid", **args)["ate_mps"] != run_ate(zero, "mid", **args)["ate_mps"]
+    stop = run_stop(zero, "mid", 3, 3, dribble_s=0.3, settle_s=0.2, make_policy=make_random)
+    assert stop["max_distance_m"] == run_stop(random, "mid", 3, 3, dribble_s=0.3, settle_s=0.2)["max_distance_m"]
+    circle = run_circle(zero, 0.0, 3, 3, laps=0.02, make_policy=make_random)
+    assert circle["mean_drift_m"] == run_circle(random, 0.0, 3, 3, laps=0.02)["mean_drift_m"]
+    assert made == [3, 3, 3]  # once per protocol, for its env
+
+
 @pytest.mark.parametrize("terrain", ["low", "ramp", "gravel"])
 def test_scripted_policies_never_crash_an_experiment(terrain: str) -> None:
     for policy in ("zero", "stand", "random"):

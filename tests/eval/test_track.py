@@ -31,3 +31,23 @@ def test_the_command_prints_one_json_object_and_writes_the_report(
     assert {"lin_vel_error_mps", "yaw_rate_error_radps", "fall_rate", "settings"} <= set(report)
     assert set(report["terrains"]) == {"mid", "low"} and report["settings"]["num_runs"] == 2
     assert_figure(out / "track.png").shape[0] > 0 and "| low |" in (out / "summary.md").read_text()
+
+
+def test_a_trained_walker_is_read_once_and_tracks_better_than_standing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import dexdribbler.learning.checkpoint as checkpoint
+    from dexdribbler.eval.track import EvalTrackCfg, eval_track
+
+    reads: list[str] = []
+    real = checkpoint.load_checkpoint
+    monkeypatch.setattr(
+        checkpoint, "load_checkpoint", lambda path, *a, **k: reads.append(str(path)) or real(path, *a, **k)
+    )
+    cfg = EvalTrackCfg(policy="pretrained:go1_locomotion", terrains=("mid", "low"), num_runs=4, duration_s=3.0,
+                       commands_per_run=1, out=str(tmp_path / "walker"), json=True)  # fmt: skip
+    walker = eval_track(cfg)
+    assert reads == ["pretrained:go1_locomotion"]  # one read for its robot, its networks and both terrains
+    standing = run_track("stand", "mid", num_runs=4, seed=cfg.seed, duration_s=3.0, commands_per_run=1)
+    assert walker["terrains"]["mid"]["robot"] == "go1" and set(walker["terrains"]) == {"mid", "low"}
+    assert walker["lin_vel_error_mps"] < 0.7 * standing["lin_vel_error_mps"]  # it walks at the command

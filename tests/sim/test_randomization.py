@@ -15,8 +15,8 @@ from tests.sim.helpers import quiet_world, stand, state
 
 
 def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
-    cfg = DomainRandCfg()
-    world = World(WorldCfg(randomization=cfg), 64, seed=0, threads=1)
+    world = World(WorldCfg(randomization=DomainRandCfg()), 64, seed=0, threads=1)
+    cfg = world.randomizer.cfg  # the ball-mass range resolved for this ball
     params = world.randomizer.params
     for f in fields(params):
         values = getattr(params, f.name)
@@ -157,7 +157,7 @@ def test_scale_narrows_sampling_towards_nominal_but_not_the_normalisation() -> N
     p = dr.params
     assert p.payload_kg.min() >= -0.5 and p.payload_kg.max() <= 1.0 and p.payload_kg.std() > 0
     assert dr.event_magnitude(cfg.ball_teleport_m) == (0.0, 0.5)
-    priv = p.privileged(cfg, cfg.ball_drag)  # still normalised by the full ranges
+    priv = p.privileged(dr.cfg, cfg.ball_drag)  # still normalised by the full ranges
     layout = dict(p.layout())
     payload = priv[:, sum(w for n, w in p.layout()[: list(layout).index("payload_kg")])]
     np.testing.assert_allclose(payload, (p.payload_kg[:, 0] + 1.0) / 3.0)
@@ -169,7 +169,7 @@ def test_privileged_float32_array_follows_samples_and_marked_edits() -> None:
     cfg = DomainRandCfg()
     world = World(WorldCfg(randomization=cfg), 6, seed=0, threads=1)
     dr = world.randomizer
-    full = lambda: dr.params.privileged(cfg, dr.drag_range).astype(np.float32)  # noqa: E731
+    full = lambda: dr.params.privileged(dr.cfg, dr.drag_range).astype(np.float32)  # noqa: E731
     np.testing.assert_array_equal(dr.privileged_f32, full())
     dr.sample(np.array([4, 1]))
     dr.sample(np.array([2]), ("ball_drag",))

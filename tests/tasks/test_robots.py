@@ -72,9 +72,14 @@ def test_an_explicit_ball_overrides_the_robots_and_the_go1_ball_is_unchanged() -
 
     go1 = World(WorldCfg(randomization=DomainRandCfg(enabled=False)), 1, seed=0, threads=1)
     assert (go1.ball.radius_m, go1.ball.nominal_mass_kg) == (0.09, 0.3)
-    assert go1.randomizer.cfg.ball_mass_kg == DomainRandCfg().ball_mass_kg
+    assert go1.randomizer.cfg.ball_mass_kg == pytest.approx((0.2, 0.4))  # the paper's range
     nao = World(WorldCfg(robot="nao", ball=BallCfg(radius_m=0.11)), 1, seed=0, threads=1)
     assert (nao.ball.radius_m, nao.ball.nominal_mass_kg) == (0.11, 0.044)
+    assert nao.randomizer.cfg.ball_mass_kg == pytest.approx((0.2 * 0.044 / 0.3, 0.4 * 0.044 / 0.3))
+    typed = World(WorldCfg(robot="nao", randomization=DomainRandCfg(ball_mass_kg=(0.2, 0.4))), 1, seed=0, threads=1)
+    assert typed.randomizer.cfg.ball_mass_kg == (0.2, 0.4)  # a range set by hand is used as given, the paper's too
+    heavy = World(WorldCfg(ball=BallCfg(nominal_mass_kg=0.45)), 1, seed=0, threads=1)
+    assert heavy.randomizer.cfg.ball_mass_kg == pytest.approx((0.3, 0.6))  # the default follows the ball's mass
     with pytest.raises(ValueError, match="radius_m must be > 0"):
         World(WorldCfg(ball=BallCfg(radius_m=-1.0)), 1, threads=1)
 

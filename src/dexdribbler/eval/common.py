@@ -24,7 +24,7 @@ import torch
 from tensordict import TensorDict
 
 from dexdribbler.learning.config import METHODS, eval_env_cfg
-from dexdribbler.policies import SCRIPTED, scripted_policy
+from dexdribbler.policies import SCRIPTED, Policy, scripted_policy
 from dexdribbler.sim.backend import BACKENDS
 from dexdribbler.sim.robots import get_robot
 from dexdribbler.sim.terrains import TerrainCfg, available_terrains
@@ -33,7 +33,6 @@ from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.terminations import TerminationCfg
 from dexdribbler.utils.threads import torch_threads
 
-Policy = Callable[[TensorDict], torch.Tensor]
 PAPER_TERRAINS = ("low", "mid", "high", "ramp", "gravel")
 GUIDED = "guided:"
 PUSHER = "pusher:"
@@ -114,10 +113,10 @@ def _own_robot(source: str, own: str, asked: str) -> str:
     return own
 
 
-def trained_robot(source: str, asked: str = "go1") -> str:
+def trained_robot(source: str, asked: str = "go1", state: dict | None = None) -> str:
     """The robot a checkpoint or policy file (of either task) drives; ``asked`` (``--robot``)
-    must be it or the default."""
-    return _own_robot(source, _trained_robot(_load_state(source)), asked)
+    must be it or the default (``state``: the file's state when the caller has read it)."""
+    return _own_robot(source, _trained_robot(_load_state(source) if state is None else state), asked)
 
 
 def _load_state(source: str) -> dict:
@@ -163,7 +162,16 @@ def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, dura
     return DribbleEnv(cfg, num_envs, seed=seed, threads=None, backend=spec.backend)
 
 
-def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int) -> Policy:
+PolicyFactory = Callable[[DribbleEnv], Policy]
+"""Builds a policy object for an evaluation env: a policy written in Python (a planner, a
+network of another framework) evaluated under the protocols without a policy file. It is
+called once per run batch, after the env's initial state is set, as a loaded policy is."""
+
+
+def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int, make_policy: PolicyFactory | None = None) -> Policy:
+    """``spec``'s policy for ``env``, or ``make_policy(env)`` where one is given."""
+    if make_policy is not None:
+        return make_policy(env)
     if spec.source in SCRIPTED:
         return scripted_policy(spec.source, env, seed=seed)
     if spec.source.startswith((GUIDED, PUSHER)):

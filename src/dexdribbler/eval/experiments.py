@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from dexdribbler.eval.common import PolicySpec, load_eval_policy, make_eval_env, rollout, set_ball_ahead
+from dexdribbler.eval.common import PolicyFactory, PolicySpec, load_eval_policy, make_eval_env, rollout, set_ball_ahead
 from dexdribbler.tasks.env import DribbleEnv
 
 Observe = Callable[[DribbleEnv, TensorDict], TensorDict]
@@ -46,12 +46,14 @@ def absolute_tracking_error(command_w: np.ndarray, ball_vel_w: np.ndarray) -> np
 
 def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
             interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
-            ) -> dict[str, object]:  # fmt: skip
+            make_policy: PolicyFactory | None = None) -> dict[str, object]:  # fmt: skip
     """ATE of ``num_runs`` runs on ``terrain`` (batched: all runs at once).
 
-    ``observe(env)`` builds an observation hook for the rollout (perception in the loop)."""
+    ``observe(env)`` builds an observation hook for the rollout (perception in the loop);
+    ``make_policy(env)`` a policy object to evaluate instead of ``spec.source`` (``spec``
+    still names it and picks the env's method)."""
     env = make_eval_env(spec, terrain, num_runs, seed, duration_s)
-    policy = load_eval_policy(spec, env, seed)
+    policy = load_eval_policy(spec, env, seed, make_policy)
     schedule = ate_commands(num_runs, duration_s, interval_s, seed, speed=env.robot.speed_scale)
     per_segment = round(interval_s / env.dt_s)
     steps = round(duration_s / env.dt_s)
@@ -72,8 +74,10 @@ def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s
 
 
 def run_circle(spec: PolicySpec, drag: float, num_runs: int, seed: int, laps: float = 1.0,
-               speed_mps: float = 1.0, radius_m: float = 2.5) -> dict[str, object]:  # fmt: skip
-    """Follow a circle in velocity space on a floor with ball drag ``drag``."""
+               speed_mps: float = 1.0, radius_m: float = 2.5,
+               make_policy: PolicyFactory | None = None) -> dict[str, object]:  # fmt: skip
+    """Follow a circle in velocity space on a floor with ball drag ``drag`` (``make_policy``:
+    as in :func:`run_ate`)."""
     omega = speed_mps / radius_m
     duration = laps * 2 * math.pi / omega
     env = make_eval_env(spec, "flat", num_runs, seed, duration)
@@ -81,7 +85,7 @@ def run_circle(spec: PolicySpec, drag: float, num_runs: int, seed: int, laps: fl
     speed_mps = speed_mps * env.robot.speed_scale  # the Go1's circle scaled with the robot (same period)
     set_ball_ahead(env, 0.35)
     env.reset_history()
-    policy = load_eval_policy(spec, env, seed)
+    policy = load_eval_policy(spec, env, seed, make_policy)
     dt = env.dt_s
     steps = round(duration / dt)
 
@@ -125,14 +129,15 @@ def stop_verdict(
 
 def run_stop(spec: PolicySpec, terrain: str, num_runs: int, seed: int, dribble_s: float = 5.0,
              settle_s: float = 5.0, speed_mps: float = 1.0, initial_ball_speed_mps: float = 0.0,
-             ) -> dict[str, object]:  # fmt: skip
-    """Dribble forward, then stop (see module docstring); the ball may start rolling forward."""
+             make_policy: PolicyFactory | None = None) -> dict[str, object]:  # fmt: skip
+    """Dribble forward, then stop (see module docstring); the ball may start rolling forward
+    (``make_policy``: as in :func:`run_ate`)."""
     duration = dribble_s + settle_s
     env = make_eval_env(spec, terrain, num_runs, seed, duration)
     speed_mps = speed_mps * env.robot.speed_scale  # the protocol's speeds are the Go1's
     heading = set_ball_ahead(env, 0.35, initial_ball_speed_mps * env.robot.speed_scale)
     env.reset_history()
-    policy = load_eval_policy(spec, env, seed)
+    policy = load_eval_policy(spec, env, seed, make_policy)
     switch = round(dribble_s / env.dt_s)
     forward = speed_mps * heading
     out = rollout(env, policy, lambda t: forward if t < switch else torch.zeros_like(forward),

@@ -96,25 +96,27 @@ def _scripted() -> tuple[str, ...]:
     return tuple(SCRIPTED)
 
 
-def _policy(source: str, env: LocomotionEnv, seed: int):
-    from dexdribbler.policies import SCRIPTED, scripted_policy
+def _trained_state(source: str) -> dict | None:
+    """A trained policy's checkpoint or policy-file state, read once; None for a scripted one."""
+    from dexdribbler.learning.checkpoint import load_checkpoint
 
-    if source in SCRIPTED:
-        return scripted_policy(source, env, seed=seed)
-    from dexdribbler.learning.checkpoint import load_policy
-
-    return load_policy(source, env)
+    return None if source in _scripted() else load_checkpoint(source)
 
 
 def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: float = 20.0,
-              commands_per_run: int = 4, robot: str = "go1") -> dict[str, object]:  # fmt: skip
+              commands_per_run: int = 4, robot: str = "go1",
+              state: dict | None = None) -> dict[str, object]:  # fmt: skip
     """Track a command schedule on ``terrain``; the figures of the module docstring. A trained
-    policy is evaluated on its own robot, a scripted one on ``robot``; the commands scale with it."""
+    policy is evaluated on its own robot, a scripted one on ``robot``; the commands scale with it.
+    ``state``: a trained policy's file as read by :func:`_trained_state` (read here if None)."""
     from dexdribbler.eval.common import trained_robot
+    from dexdribbler.learning.checkpoint import load_policy
+    from dexdribbler.policies import scripted_policy
 
-    robot = robot if source in _scripted() else trained_robot(source, robot)
+    state = _trained_state(source) if state is None else state
+    robot = robot if state is None else trained_robot(source, robot, state)
     env = make_track_env(terrain, num_runs, seed, duration_s, robot)
-    policy = _policy(source, env, seed)
+    policy = scripted_policy(source, env, seed=seed) if state is None else load_policy(source, env, state=state)
     schedule = sample_velocity_commands(
         commands_per_run * num_runs, VelocityCommandCfg(), torch.Generator().manual_seed(seed),
         speed_scale=env.robot.speed_scale,
@@ -160,9 +162,10 @@ def eval_track(cfg: EvalTrackCfg) -> dict:
     out = writable_folder(cfg.out)
     terrains = [cfg.terrain, *[t for t in cfg.terrains if t != cfg.terrain]]
     results = {}
+    state = _trained_state(cfg.policy)  # the policy file read once for all terrains
     for terrain in terrains:
         results[terrain] = run_track(
-            cfg.policy, terrain, cfg.num_runs, cfg.seed, cfg.duration_s, cfg.commands_per_run, cfg.robot
+            cfg.policy, terrain, cfg.num_runs, cfg.seed, cfg.duration_s, cfg.commands_per_run, cfg.robot, state
         )
         if not cfg.json:
             r = results[terrain]

@@ -156,9 +156,10 @@ def restore_actor(state: dict[str, Any], env: Any, path: str | Path, device: str
     return actor.eval()
 
 
-def load_policy(path: str | Path, env: Any, device: str = "cpu"):
-    """A deterministic policy from a checkpoint, for play and evaluation."""
-    actor = restore_actor(load_checkpoint(path), env, path, device)
+def load_policy(path: str | Path, env: Any, device: str = "cpu", state: dict[str, Any] | None = None):
+    """A deterministic policy from a checkpoint, for play and evaluation (``state``: the file's
+    :func:`load_checkpoint` state when the caller has read it already)."""
+    actor = restore_actor(load_checkpoint(path) if state is None else state, env, path, device)
 
     def policy(obs: Any) -> torch.Tensor:
         with torch.inference_mode():

@@ -45,9 +45,10 @@ class DomainRandCfg:
         foot_friction: robot-terrain sliding friction per foot (paper: [0.1, 2.0]).
         foot_restitution: robot-terrain restitution per foot (paper: [0, 2.0]).
         com_displacement_m: trunk centre-of-mass shift in x, y and z (paper: +-0.15 m).
-        ball_mass_kg: paper: [0.2, 0.4] kg, for its 0.3 kg ball; on a robot with another ball
-            that default is scaled by its ball's mass over 0.3 (the NAO's 0.044 kg:
-            [0.029, 0.059] kg); a range set by hand is used as given.
+        ball_mass_kg: a range set by hand is used as given; None (the default): the paper's
+            [0.2, 0.4] kg for its 0.3 kg ball, scaled by the ball's nominal mass over 0.3
+            (``BallCfg.nominal_mass_kg``, by default the robot's ball: the Go1's 0.3 kg,
+            [0.2, 0.4] kg; the NAO's 0.044 kg, [0.029, 0.059] kg; :meth:`ball_mass_range_kg`).
         ball_restitution: ball-terrain restitution (released code: [0, 1]).
         ball_drag: C_D of a = -C_D v (paper: [-0.1, 0.5]); a terrain may narrow it.
         camera_frame_rate: probability that a new ball detection arrives in a control
@@ -81,7 +82,7 @@ class DomainRandCfg:
     foot_friction: Range = (0.1, 2.0)
     foot_restitution: Range = (0.0, 2.0)
     com_displacement_m: Range = (-0.15, 0.15)
-    ball_mass_kg: Range = PAPER_BALL_MASS_RANGE_KG
+    ball_mass_kg: Range | None = None
     ball_restitution: Range = (0.0, 1.0)
     ball_drag: Range = (-0.1, 0.5)
     camera_frame_rate: Range = (0.3, 0.7)
@@ -101,7 +102,7 @@ class DomainRandCfg:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, tuple) and not value[0] <= value[1]:
+            if isinstance(value, tuple) and not value[0] <= value[1]:  # ball_mass_kg may be None
                 raise ValueError(f"domain randomisation range {f.name}={value}: low must be <= high")
         if self.motor_resample_interval_steps < 1:
             raise ValueError(f"motor_resample_interval_steps must be >= 1, got {self.motor_resample_interval_steps}")
@@ -116,6 +117,8 @@ class DomainRandCfg:
             "motor_damping_scale": ">= 0",
         }
         for name, allowed in physical.items():
+            if getattr(self, name) is None:
+                continue
             low = getattr(self, name)[0]
             if (low <= 0) if allowed == "> 0" else (low < 0):
                 raise ValueError(f"domain randomisation range {name}={getattr(self, name)}: values must be {allowed}")
@@ -124,6 +127,14 @@ class DomainRandCfg:
                 f"bounce_threshold_mps={self.bounce_threshold_mps} and ground_restitution={self.ground_restitution} "
                 "must be >= 0"
             )
+
+    def ball_mass_range_kg(self, nominal_mass_kg: float) -> Range:
+        """The ball-mass range for a ball of ``nominal_mass_kg``: :attr:`ball_mass_kg` when set,
+        else the paper's range times nominal / 0.3 kg."""
+        if self.ball_mass_kg is not None:
+            return self.ball_mass_kg
+        factor = nominal_mass_kg / PAPER_BALL_MASS_KG
+        return (PAPER_BALL_MASS_RANGE_KG[0] * factor, PAPER_BALL_MASS_RANGE_KG[1] * factor)
 
 
 NOMINAL = {
@@ -169,14 +180,9 @@ class DomainRandomizer:
         drag_range: Range | None,
         rng: np.random.Generator,
     ) -> None:
-        mass_factor = robot.ball_mass_kg / PAPER_BALL_MASS_KG
-        if mass_factor != 1.0 and cfg.ball_mass_kg == PAPER_BALL_MASS_RANGE_KG:
-            # another robot's ball: the paper's range scaled to it (a range set by hand is kept)
-            cfg = dataclasses.replace(
-                cfg, ball_mass_kg=(cfg.ball_mass_kg[0] * mass_factor, cfg.ball_mass_kg[1] * mass_factor)
-            )
+        cfg = dataclasses.replace(cfg, ball_mass_kg=cfg.ball_mass_range_kg(float(ball.nominal_mass_kg)))  # type: ignore[arg-type]
         self.cfg = cfg
-        """The DR table (its ball mass range scaled to the ball's nominal mass)."""
+        """The DR table with its ball-mass range resolved (:meth:`DomainRandCfg.ball_mass_range_kg`)."""
         self.robot = robot
         self.ball = ball
         self._nominal = {**NOMINAL, "ball_mass_kg": float(ball.nominal_mass_kg)}  # type: ignore[arg-type]
