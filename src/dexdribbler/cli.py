@@ -15,6 +15,8 @@ from typing import Any
 
 import tyro
 
+from dexdribbler.utils.malloc import keep_freed_memory
+
 EXPECTED_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, PermissionError, IsADirectoryError)
 """What bad input raises (``CheckpointError`` is a ValueError): one line, exit 2."""
 
@@ -129,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run a command. Expected errors (a bad value, a missing or unusable file) print one line
     naming the value and what is allowed, and exit 2; ``--debug`` shows the traceback instead."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    keep_freed_memory()  # every command steps envs and networks on large batches (utils/malloc.py)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     commands = _commands()

@@ -193,3 +193,28 @@ def test_train_config_round_trips_through_a_checkpoint(tmp_path: Path) -> None:
     assert migrated.env.world.terrain.name == "ramp" and migrated.env.shaping.mode == "paper"
     assert migrated.env.kickoff == env.kickoff and migrated.env.rewards == rewards
     assert migrated.env.guidance == stage_env().guidance != env.guidance  # what the older run trained with
+
+
+def test_a_file_of_schema_1_keeps_the_ball_mass_range_its_robot_trained_with(tmp_path: Path) -> None:
+    from dexdribbler.learning.checkpoint import TRAIN_CFG_SCHEMA, config_dict, train_cfg_from_state
+    from dexdribbler.sim.world import World
+
+    def saved(robot: str, ball_mass_kg: tuple[float, float] | None, schema: int | None) -> TrainCfg:
+        env = stage_env()
+        randomization = dataclasses.replace(env.world.randomization, ball_mass_kg=ball_mass_kg)
+        world = dataclasses.replace(env.world, robot=robot, randomization=randomization)
+        data = config_dict(TrainCfg(env=dataclasses.replace(env, world=world)))
+        data |= {} if schema is None else {"schema": schema}
+        return train_cfg_from_state({"train_cfg": data})
+
+    old_nao = saved("nao", (0.2, 0.4), None)  # before schema 2 this range was scaled to the NAO's ball
+    assert old_nao.env.world.randomization.ball_mass_kg is None
+    world = World(old_nao.env.world, 2, seed=0, threads=1)
+    assert world.randomizer.cfg.ball_mass_kg == pytest.approx((0.2 * 0.044 / 0.3, 0.4 * 0.044 / 0.3), rel=0.02)
+    world.close()
+    assert saved("nao", (0.2, 0.4), 2).env.world.randomization.ball_mass_kg == (0.2, 0.4)  # typed: as given
+    assert saved("nao", (0.1, 0.2), None).env.world.randomization.ball_mass_kg == (0.1, 0.2)  # never scaled
+    assert saved("go1", None, 2).env.world.randomization.ball_mass_kg is None
+    trainer = Trainer(tiny_cfg(tmp_path), quiet=True)  # what a run writes now
+    assert trainer.state()["train_cfg"]["schema"] == TRAIN_CFG_SCHEMA == 2
+    trainer.close()

@@ -30,6 +30,8 @@ def test_samples_stay_in_their_ranges_and_differ_per_env() -> None:
     drag_col = priv[:, -1]
     np.testing.assert_array_equal(drag_col, params.ball_drag[:, 0])  # physical, not normalised
     assert priv[:, :-1].min() >= 0 and priv[:, :-1].max() <= 1
+    with pytest.raises(ValueError, match="ball_mass_kg is None"):  # the unresolved default: one clear line
+        params.privileged(DomainRandCfg(), cfg.ball_drag)
 
 
 def test_extremes_put_every_value_at_one_end_of_its_range() -> None:

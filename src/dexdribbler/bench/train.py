@@ -14,7 +14,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
-from dexdribbler.learning.config import PPOCfg, TrainCfg, cpu_ppo, on_robot, stage_env
+from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg, cpu_ppo, on_robot, stage_env
 from dexdribbler.utils.compile import COMPILE_DEFAULT
 
 
@@ -32,6 +32,8 @@ class BenchTrainCfg:
         device: network device.
         backend: physics backend (cpu or warp; warp needs ``--device cuda``).
         ppo: PPO settings (default: the CPU profile).
+        model: network settings, as in training (``--model.actor-input current``: the locomotion
+            recipe's actor; ``auto`` is ``history`` here, where nothing is warm-started).
         compile: compile the env's step math, as training does (the compile falls in the warm-up).
         precision: network arithmetic as in training (``auto``, ``fp32``, ``bf16``), or
             ``compare``: fp32 and bf16 one after the other in this process, with the update's
@@ -48,6 +50,7 @@ class BenchTrainCfg:
     device: str = "cpu"
     backend: Literal["cpu", "warp"] = "cpu"
     ppo: PPOCfg = field(default_factory=cpu_ppo)
+    model: ModelCfg = field(default_factory=ModelCfg)
     compile: bool = COMPILE_DEFAULT
     precision: Literal["auto", "fp32", "bf16", "compare"] = "auto"
     json: bool = False
@@ -72,7 +75,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         train = TrainCfg(
             task=cfg.task, method=cfg.method, num_envs=cfg.num_envs, iterations=cfg.iterations + 1,
-            threads=cfg.threads, device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo,
+            threads=cfg.threads, device=cfg.device, backend=cfg.backend, log_dir=tmp, ppo=cfg.ppo, model=cfg.model,
             save_interval=10**6, compile=cfg.compile, precision=precision, init="none",  # type: ignore[arg-type]
             env=on_robot(stage_env(), cfg.robot),
         )  # fmt: skip
@@ -88,6 +91,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         physics_s = timers.seconds["World.step (physics + world bookkeeping)"]
         compiled = trainer.env.math_compiled
         resolved = trainer.precision
+        malloc = trainer.malloc
         trainer.close()
     steps = cfg.iterations * cfg.num_envs * cfg.ppo.num_steps_per_env
     env_s = sum(r["env_s"] for r in rows)
@@ -102,6 +106,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         },
         "compiled": compiled,
         "precision": resolved,
+        "malloc": malloc,
         "update_s_per_iteration": sum(r["update_s"] for r in rows) / cfg.iterations,
         "settings": asdict(cfg),
     }

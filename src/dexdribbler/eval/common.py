@@ -16,7 +16,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,10 @@ class PolicySpec:
     method: str
     backend: str = "cpu"
     robot: str = "go1"
+    state: dict | None = field(default=None, repr=False, compare=False)
+    """The policy file's state (checkpoint, policy file or the walker of ``guided:``/``pusher:``)
+    as :func:`resolve_policy_spec` read it, so that the file is read once for every terrain and
+    protocol; None for scripted and ONNX policies (or a spec made by hand: then read when used)."""
 
 
 def _trained_robot(state: dict) -> str:
@@ -77,9 +81,8 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
                 f"{source!r}: the {prefix[:-1]} baseline commands a locomotion policy; {walker!r} is not one"
             )
         label = f"{prefix}{Path(walker).stem.removeprefix('pretrained:')}"
-        return PolicySpec(
-            name or label, source, "dexdribbler", backend, _own_robot(source, _trained_robot(state), robot)
-        )
+        own = _own_robot(source, _trained_robot(state), robot)
+        return PolicySpec(name or label, source, "dexdribbler", backend, own, state)
     from dexdribbler.learning.policy_file import resolve
 
     path = Path(resolve(source))
@@ -102,9 +105,8 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
         raise ValueError(f"{source!r} is a locomotion policy: evaluate it with `eval track`, or as guided:{source}")
     shipped = source.startswith("pretrained:")
     label = source.removeprefix("pretrained:") if shipped else f"{path.parent.name}/{path.stem}"
-    return PolicySpec(
-        name or f"{method}:{label}", source, method, backend, _own_robot(source, _trained_robot(state), robot)
-    )
+    own = _own_robot(source, _trained_robot(state), robot)
+    return PolicySpec(name or f"{method}:{label}", source, method, backend, own, state)
 
 
 def _own_robot(source: str, own: str, asked: str) -> str:
@@ -177,7 +179,7 @@ def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int, make_policy: 
     if spec.source.startswith((GUIDED, PUSHER)):
         from dexdribbler.guidance.planner import guided_policy
 
-        return guided_policy(spec.source, env)
+        return guided_policy(spec.source, env, state=spec.state)
     if spec.source.endswith(".onnx"):
         import onnxruntime as ort
 
@@ -194,7 +196,7 @@ def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int, make_policy: 
         return onnx_policy
     from dexdribbler.learning.checkpoint import load_policy
 
-    return load_policy(spec.source, env)
+    return load_policy(spec.source, env, state=spec.state)
 
 
 @dataclass

@@ -78,7 +78,8 @@ def behind_ball_command(
 
 
 class GuidedPolicy:
-    """A locomotion policy commanded by the guidance in a dribbling env (module docstring).
+    """A locomotion policy commanded by the guidance in a dribbling env (module docstring);
+    ``state``: the walker file's state when the caller has read it (read from ``source`` if None).
 
     Attributes:
         env: the dribbling env the policy acts in.
@@ -88,14 +89,16 @@ class GuidedPolicy:
         yaw_gain: k_yaw (1/s).
     """
 
-    def __init__(self, source: str, env: DribbleEnv, yaw_gain: float = 2.0, planner: str = "guidance") -> None:
+    def __init__(
+        self, source: str, env: DribbleEnv, yaw_gain: float = 2.0, planner: str = "guidance", state: dict | None = None
+    ) -> None:
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
         self.planner = planner
         from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor
         from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 
-        state = load_checkpoint(source)
+        state = load_checkpoint(source) if state is None else state
         if state["train_cfg"].get("task") != "locomotion":
             raise ValueError(f"guided:{source}: the planner commands a locomotion policy, not a dribbling one")
         shell = LocomotionEnv(locomotion_cfg("flat", robot=env.robot.name), 1, seed=0)
@@ -143,9 +146,10 @@ class GuidedPolicy:
             return self.walker(TensorDict({"policy": walker_obs.reshape(env.num_envs, -1)}, batch_size=[env.num_envs]))
 
 
-def guided_policy(source: str, env: DribbleEnv) -> Callable[[TensorDict], torch.Tensor]:
+def guided_policy(source: str, env: DribbleEnv, state: dict | None = None) -> Callable[[TensorDict], torch.Tensor]:
     """``guided:<source>`` (the guidance's v_ref) or ``pusher:<source>`` (the behind-the-ball
-    planner) -> the policy; ``source`` a locomotion checkpoint, policy file or ``pretrained:NAME``."""
+    planner) -> the policy; ``source`` a locomotion checkpoint, policy file or ``pretrained:NAME``
+    (``state``: that file's state when the caller has read it)."""
     if source.startswith(PUSHER):
-        return GuidedPolicy(source[len(PUSHER) :], env, planner="behind-ball")
-    return GuidedPolicy(source[len(PREFIX) :] if source.startswith(PREFIX) else source, env)
+        return GuidedPolicy(source[len(PUSHER) :], env, planner="behind-ball", state=state)
+    return GuidedPolicy(source[len(PREFIX) :] if source.startswith(PREFIX) else source, env, state=state)

@@ -22,6 +22,10 @@ import torch
 from dexdribbler.utils.atomic import atomic_path
 
 FORMAT = "dexdribbler-checkpoint-1"
+TRAIN_CFG_SCHEMA = 2
+"""What a saved TrainCfg's values mean, kept as its ``"schema"`` key (files without it: 1).
+2 (2026-12-21): a DR ball-mass range of None is the paper's scaled to the ball and a range is
+used as given; under 1 the range (0.2, 0.4) kg meant the scaled one (:func:`migrate_train_cfg`)."""
 
 SAFE_GLOBALS = [
     np._core.multiarray._reconstruct,
@@ -118,10 +122,21 @@ _TOP_LEVEL_ENV_KEYS = ("kickoff", "guidance", "rewards", "terminations", "comman
 
 
 def migrate_train_cfg(data: dict[str, Any]) -> dict[str, Any]:
-    """A saved TrainCfg in today's layout. Checkpoints and policy files written before
-    ``TrainCfg.env`` (2026-12-20) kept the dribbling env's options at the top level
+    """A saved TrainCfg in today's layout and meaning. Checkpoints and policy files written
+    before ``TrainCfg.env`` (2026-12-20) kept the dribbling env's options at the top level
     (``terrain``, ``shaping``, ``kickoff``, ``guidance``, ``rewards``, ``terminations``,
-    ``commands``) on top of the stage's defaults; they move into ``env`` unchanged."""
+    ``commands``) on top of the stage's defaults; they move into ``env`` unchanged. In files of
+    schema 1 (:data:`TRAIN_CFG_SCHEMA`) a DR ball-mass range of (0.2, 0.4) kg was scaled to the
+    robot's ball; it becomes None, which means that now (the NAO's ball: [0.029, 0.059] kg)."""
+    data = _env_layout(data)
+    randomization = data["env"].get("world", {}).get("randomization", {})
+    if data.get("schema", 1) < 2 and tuple(randomization.get("ball_mass_kg") or ()) == (0.2, 0.4):
+        world = {**data["env"]["world"], "randomization": {**randomization, "ball_mass_kg": None}}
+        data = {**data, "env": {**data["env"], "world": world}}
+    return {**data, "schema": TRAIN_CFG_SCHEMA}
+
+
+def _env_layout(data: dict[str, Any]) -> dict[str, Any]:
     if "env" in data:
         return data
     from dexdribbler.learning.config import stage_env

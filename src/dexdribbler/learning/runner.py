@@ -24,6 +24,7 @@ import torch
 
 from dexdribbler.learning.build import apply_curricula, build_algorithm, make_env, resolve_actor_input
 from dexdribbler.learning.checkpoint import (
+    TRAIN_CFG_SCHEMA,
     CheckpointError,
     check_compatible,
     config_dict,
@@ -35,6 +36,7 @@ from dexdribbler.learning.precision import autocast_bodies, resolve_precision
 from dexdribbler.learning.progress import IterationStats, format_progress, write_curves
 from dexdribbler.learning.run_folder import RunLock, prepare_run_dir
 from dexdribbler.learning.transfer import warm_start
+from dexdribbler.utils.malloc import keep_freed_memory
 from dexdribbler.utils.threads import torch_threads
 
 
@@ -58,6 +60,8 @@ class Trainer:
     def __init__(self, cfg: TrainCfg, quiet: bool = False) -> None:
         cfg = resolve_actor_input(cfg)
         self.cfg = cfg
+        self.malloc = keep_freed_memory()
+        """How glibc's malloc runs in this process (``utils/malloc.py``): ``kept``, ``user`` or ``system``."""
         self.multi_gpu = _distributed(cfg)
         self.rank = self.multi_gpu["global_rank"] if self.multi_gpu else 0
         self.quiet = quiet or self.rank != 0
@@ -151,7 +155,7 @@ class Trainer:
                 "env": self.env.generator.get_state(),
                 "env_noise": self.env.noise_rng.bit_generator.state,
             },
-            "train_cfg": config_dict(self.cfg),
+            "train_cfg": {**config_dict(self.cfg), "schema": TRAIN_CFG_SCHEMA},
             "env_cfg": config_dict(self.env.cfg),
             "layout": self.env.observation_layout(),
         }

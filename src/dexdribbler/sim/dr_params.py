@@ -75,13 +75,20 @@ class DRParams:
 
     def privileged(self, cfg: DomainRandCfg, drag_range: Range, rows: np.ndarray | None = None) -> np.ndarray:
         """(N, 51 for Go1), or (len(rows), 51): DR parameters normalised to [0, 1] by their
-        configured ranges, (x - low) / (high - low) (0 for an empty range); the drag is physical."""
+        configured ranges, (x - low) / (high - low) (0 for an empty range); the drag is physical.
+        ``cfg`` has every range resolved (the randomizer's: the ball-mass range set for its ball)."""
         key = (cfg, tuple(drag_range))
         norm = self._normalisation.get(key)
         if norm is None:
             low, span = [], []
             for name in self.PRIVILEGED:
-                lo, hi = (0.0, 1.0) if name == "ball_drag" else getattr(cfg, name)  # x - 0 / 1 = x exactly
+                bounds = (0.0, 1.0) if name == "ball_drag" else getattr(cfg, name)  # x - 0 / 1 = x exactly
+                if bounds is None:
+                    raise ValueError(
+                        f"DomainRandCfg.{name} is None here: the privileged state is normalised by resolved "
+                        "ranges; pass the randomizer's cfg (DomainRandCfg.ball_mass_range_kg(nominal_mass_kg))"
+                    )
+                lo, hi = bounds
                 width = getattr(self, name).shape[1]
                 low += [lo] * width
                 span += [hi - lo if hi > lo else np.inf] * width  # (x - lo) / inf = 0
