@@ -68,25 +68,18 @@ def test_a_policy_object_is_evaluated_as_its_named_twin_in_every_protocol() -> N
 
 @pytest.mark.parametrize("source", ["pretrained:go1_dexdribbler", "guided:pretrained:go1_locomotion"])
 def test_a_trained_policy_file_is_read_once_for_every_terrain_and_protocol(
-    source: str, monkeypatch: pytest.MonkeyPatch
+    source: str, checkpoint_reads: list[str]
 ) -> None:
     import dataclasses
 
-    import dexdribbler.learning.checkpoint as checkpoint
-
-    reads: list[str] = []
-    real = checkpoint.load_checkpoint
-    monkeypatch.setattr(
-        checkpoint, "load_checkpoint", lambda path, *a, **k: reads.append(str(path)) or real(path, *a, **k)
-    )
     spec = resolve_policy_spec(source)
     args = dict(num_runs=2, seed=5, duration_s=1.0, interval_s=0.5)
     ate = [run_ate(spec, terrain, **args)["ate_mps"] for terrain in ("mid", "low")]
     run_stop(spec, "low", num_runs=2, seed=5, dribble_s=0.5, settle_s=0.5)
-    assert len(reads) == 1  # resolved once; the networks of both terrains and the stop test from that read
+    assert len(checkpoint_reads) == 1  # resolved once; the networks of both terrains and the stop test from that read
     unread = dataclasses.replace(spec, state=None)  # a spec made by hand: the file is read when used
     assert [run_ate(unread, terrain, **args)["ate_mps"] for terrain in ("mid", "low")] == ate
-    assert len(reads) == 3
+    assert len(checkpoint_reads) == 3
 
 
 @pytest.mark.parametrize("terrain", ["low", "ramp", "gravel"])

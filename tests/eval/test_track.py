@@ -34,20 +34,14 @@ def test_the_command_prints_one_json_object_and_writes_the_report(
 
 
 def test_a_trained_walker_is_read_once_and_tracks_better_than_standing(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, checkpoint_reads: list[str]
 ) -> None:
-    import dexdribbler.learning.checkpoint as checkpoint
     from dexdribbler.eval.track import EvalTrackCfg, eval_track
 
-    reads: list[str] = []
-    real = checkpoint.load_checkpoint
-    monkeypatch.setattr(
-        checkpoint, "load_checkpoint", lambda path, *a, **k: reads.append(str(path)) or real(path, *a, **k)
-    )
     cfg = EvalTrackCfg(policy="pretrained:go1_locomotion", terrains=("mid", "low"), num_runs=4, duration_s=3.0,
                        commands_per_run=1, out=str(tmp_path / "walker"), json=True)  # fmt: skip
     walker = eval_track(cfg)
-    assert reads == ["pretrained:go1_locomotion"]  # one read for its robot, its networks and both terrains
+    assert checkpoint_reads == ["pretrained:go1_locomotion"]  # one read for its robot, its networks and both terrains
     standing = run_track("stand", "mid", num_runs=4, seed=cfg.seed, duration_s=3.0, commands_per_run=1)
     assert walker["terrains"]["mid"]["robot"] == "go1" and set(walker["terrains"]) == {"mid", "low"}
     assert walker["lin_vel_error_mps"] < 0.7 * standing["lin_vel_error_mps"]  # it walks at the command

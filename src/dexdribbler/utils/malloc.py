@@ -6,8 +6,8 @@ of the heap goes back to the kernel beyond the trim threshold (128 kB). A PPO mi
 allocates and frees tensors of tens of MB at every layer (24,576 x 512 fp32 is 50 MB), so
 each one was fresh memory: one page fault per 4 kB page, about 12,000 for that tensor, before
 a single value is written. Measured on 2 AVX2 cores (``docs/experiments/2026-12-21-malloc.md``):
-``x + 1`` on that tensor 33 ms, 4-11 ms with both thresholds raised (3.8 ms into a tensor
-that exists); the fp32 locomotion recipe's PPO update (one mirrored epoch) 10.6 s, 7.6 s, its
+``x + 1`` on that tensor 30-33 ms, 4.7 ms with both thresholds raised (as into a tensor that
+exists; ``scripts/update_profile.py``); the fp32 locomotion recipe's PPO update (one mirrored epoch) 10.6 s, 7.6 s, its
 iteration 18.2 s, 15.1 s (medians of 3; page faults 5.5 M, 0.7 M).
 
 :func:`keep_freed_memory` raises both thresholds (``mallopt``) for the rest of the process,
