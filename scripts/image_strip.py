@@ -1,6 +1,6 @@
 """Frames of a video side by side in one PNG (the image strips in the docs and the README).
 
-dexdribbler play --policy pretrained:go1_dexdribbler --command 1 0 --stop-after-s 5 --seconds 8 --video d.mp4
+dexdribbler play --policy pretrained:go1_dexdribbler --dribble-and-stop --seconds 8 --video d.mp4
 python scripts/image_strip.py d.mp4 strip.png --every-s 1.0 --max-frames 8
 """
 

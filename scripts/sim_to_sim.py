@@ -5,8 +5,9 @@ Runs ``--runs`` deployments of ``--policy`` on the simulated robot process (``de
 boxes through the Kalman filter, real time, the safety layer), reads each log's verdict (the
 ``eval stop`` rule: ``deploy/runtime.py dribble_and_stop_verdict``), and runs ``eval stop`` with
 as many runs on ``low`` drag (the sim robot's ball has the nominal C_D 0 and no DR). Prints both
-success rates and mean forward ball distances, and the difference with its two-sided 95 %
-interval (normal approximation).
+success rates and mean forward ball distances, and each difference with its two-sided 95 %
+interval (normal approximation): the distance compares a policy that moves the ball but never
+succeeds as well.
 
     python scripts/sim_to_sim.py --policy pretrained:go1_dexdribbler --runs 10
 """
@@ -51,9 +52,14 @@ def main() -> None:
     print(f"| deploy, sim process ({args.runs} runs) | {p_deploy:.2f} | {np.mean([f for _, f in deployed]):.2f} |")
     print(f"| eval stop, low drag ({args.runs} runs) | {p_eval:.2f} | {stop['mean_ball_forward_m']:.2f} |")
     if p_deploy == p_eval == 0.0:
-        print("no run succeeded either way: the policy does not dribble, and the comparison says nothing yet")
+        print("success: no run succeeded either way (the policy does not dribble)")
     else:
-        print(f"difference {p_deploy - p_eval:+.2f} (95 % interval +-{half:.2f})")
+        print(f"success: difference {p_deploy - p_eval:+.2f} (95 % interval +-{half:.2f})")
+    f_deploy = np.array([f for _, f in deployed])
+    f_eval = np.asarray(stop["ball_forward_m"], dtype=float)
+    half_m = 1.96 * math.sqrt(f_deploy.var(ddof=1 if args.runs > 1 else 0) / args.runs
+                              + f_eval.var(ddof=1 if args.runs > 1 else 0) / args.runs)  # fmt: skip
+    print(f"ball forward: difference {f_deploy.mean() - f_eval.mean():+.2f} m (95 % interval +-{half_m:.2f})")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,8 @@ class PerceptionEvalCfg:
 
     Attributes:
         detector: a detector.pt from ``perception train``, or ``oracle`` (the render's exact boxes).
-        policy: zero, stand, random or a checkpoint (.pt).
+        policy: any policy the eval commands take (zero, stand, random, a checkpoint, a policy file,
+            ``pretrained:NAME``, ``guided:``/``pusher:<walker>``).
         seconds: length of the recorded run (s).
         ball_distance_m: the ball starts this far in front of the robot...
         ball_speed_mps: ...rolling away at this speed.
