@@ -45,3 +45,22 @@ def test_a_trained_walker_is_read_once_and_tracks_better_than_standing(
     standing = run_track("stand", "mid", num_runs=4, seed=cfg.seed, duration_s=3.0, commands_per_run=1)
     assert walker["terrains"]["mid"]["robot"] == "go1" and set(walker["terrains"]) == {"mid", "low"}
     assert walker["lin_vel_error_mps"] < 0.7 * standing["lin_vel_error_mps"]  # it walks at the command
+
+
+def test_an_exported_walker_tracks_as_its_policy_file_does_and_each_task_names_its_protocol(tmp_path: Path) -> None:
+    from dexdribbler.eval.common import resolve_policy_spec
+
+    walker, dribbler = tmp_path / "walker.onnx", tmp_path / "dribbler.onnx"
+    assert cli(["export", "--checkpoint", "pretrained:go1_locomotion", "--out", str(walker)]) == 0
+    kwargs = dict(terrain="mid", num_runs=4, seed=5, duration_s=2.0, commands_per_run=1)
+    exported = run_track(str(walker), **kwargs)
+    shipped = run_track("pretrained:go1_locomotion", **kwargs)
+    assert exported["robot"] == "go1" and exported["fall_rate"] == shipped["fall_rate"]
+    # the same network (actions within 1e-6); 2 s leave the runs too little time to part
+    for key in ("lin_vel_error_mps", "yaw_rate_error_radps"):
+        assert exported[key] == pytest.approx(shipped[key], abs=2e-3)
+    with pytest.raises(ValueError, match="eval track"):
+        resolve_policy_spec(str(walker))  # the dribbling protocols refuse a walker, naming its own
+    assert cli(["export", "--checkpoint", "pretrained:go1_dexdribbler", "--out", str(dribbler)]) == 0
+    with pytest.raises(ValueError, match="eval ate"):
+        run_track(str(dribbler), **kwargs)

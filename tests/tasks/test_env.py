@@ -173,6 +173,26 @@ def test_same_seed_same_rollout() -> None:
         assert np.array_equal(a, b)
 
 
+def test_reading_the_observations_changes_nothing() -> None:
+    """``get_observations`` is a pure read: a policy that calls it while it is built (every trained
+    one does) meets the same runs, observation noise included, as one that does not."""
+
+    def run(reads: int) -> list[np.ndarray]:
+        env = make_env(3, kickoff=dataclasses.replace(DribbleEnvCfg().kickoff, fraction=1.0))
+        gen = torch.Generator().manual_seed(1)
+        out = []
+        for t in range(6):
+            held = env.get_observations()["policy"].clone()
+            for _ in range(reads):
+                assert torch.equal(env.get_observations()["policy"], held)
+            obs, reward, dones, _ = env.step(torch.randn(3, 12, generator=gen) * (3.0 if t == 2 else 0.3))
+            out += [obs["policy"].numpy().copy(), reward.numpy().copy(), dones.numpy().copy()]
+        return out
+
+    for a, b in zip(run(0), run(3), strict=True):
+        assert np.array_equal(a, b)
+
+
 def test_config_errors_name_the_value() -> None:
     with pytest.raises(ValueError, match=r"--actions\.lag-steps must be 0 or 1, got 3"):
         ActionCfg(lag_steps=3)

@@ -92,11 +92,10 @@ def resolve_policy_spec(source: str, name: str | None = None, backend: str = "cp
             "pretrained:NAME nor an existing file"
         )
     if path.suffix == ".onnx":
-        meta = onnx_metadata(str(path))
-        if meta.get("format") != "dexdribbler-policy-1":
-            raise ValueError(f"{source!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
-        own = str(meta.get("robot", "go1"))
-        return PolicySpec(name or path.stem, source, meta["method"], backend, _own_robot(source, own, robot))
+        meta = onnx_policy_metadata(str(path), robot)
+        if meta["method"] == "locomotion":
+            raise ValueError(f"{source!r} is a locomotion policy: evaluate it with `eval track`")
+        return PolicySpec(name or path.stem, source, str(meta["method"]), backend, str(meta["robot"]))
     state = _load_state(source)
     method = state["train_cfg"]["method"]
     if method not in METHODS:
@@ -137,6 +136,33 @@ def onnx_metadata(path: str) -> dict[str, object]:
         return {p.key: json.loads(p.value) for p in model.metadata_props}
     except Exception as err:
         raise ValueError(f"{path!r} is not a readable ONNX file ({type(err).__name__})") from err
+
+
+def onnx_policy_metadata(path: str, robot: str = "go1") -> dict[str, object]:
+    """The metadata of an exported dexdribbler policy (``robot``, ``--robot``, must be its robot
+    or the default); a ValueError names the file when it is not one."""
+    meta = onnx_metadata(path)
+    if meta.get("format") != "dexdribbler-policy-1":
+        raise ValueError(f"{path!r} is not a dexdribbler ONNX policy (no dexdribbler metadata)")
+    return {**meta, "robot": _own_robot(path, str(meta.get("robot", "go1")), robot)}
+
+
+def onnx_policy(path: str, env: DribbleEnv) -> Policy:
+    """An exported policy run by onnxruntime on the observation history of ``env`` (either
+    task), which must have the observation layout and history length the file was exported for."""
+    import onnxruntime as ort
+
+    meta = onnx_policy_metadata(path)
+    expected = [[n, sl.start, sl.stop] for n, sl in env.observation_layout()["policy_step"]]
+    if meta["observation_step_layout"] != expected or meta["history_length"] != env.cfg.observations.history_length:
+        raise ValueError(f"ONNX policy {path!r} was exported for another observation layout than this env")
+    session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+
+    def act(obs: TensorDict) -> torch.Tensor:
+        history = obs["policy"].cpu().numpy().astype(np.float32)
+        return torch.from_numpy(session.run(["actions"], {"observation_history": history})[0])
+
+    return act
 
 
 def check_terrains(terrains: list[str]) -> None:
@@ -181,19 +207,7 @@ def load_eval_policy(spec: PolicySpec, env: DribbleEnv, seed: int, make_policy: 
 
         return guided_policy(spec.source, env, state=spec.state)
     if spec.source.endswith(".onnx"):
-        import onnxruntime as ort
-
-        meta = onnx_metadata(spec.source)
-        expected = [[n, sl.start, sl.stop] for n, sl in env.observation_layout()["policy_step"]]
-        if meta["observation_step_layout"] != expected or meta["history_length"] != env.cfg.observations.history_length:
-            raise ValueError(f"ONNX policy {spec.source!r} was exported for another observation layout than this env")
-        session = ort.InferenceSession(spec.source, providers=["CPUExecutionProvider"])
-
-        def onnx_policy(obs: TensorDict) -> torch.Tensor:
-            history = obs["policy"].cpu().numpy().astype(np.float32)
-            return torch.from_numpy(session.run(["actions"], {"observation_history": history})[0])
-
-        return onnx_policy
+        return onnx_policy(spec.source, env)
     from dexdribbler.learning.checkpoint import load_policy
 
     return load_policy(spec.source, env, state=spec.state)

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from dexdribbler.policies import Policy
 from dexdribbler.sim.terrains import available_terrains
 from dexdribbler.tasks.locomotion import (
     LocomotionEnv,
@@ -37,7 +39,8 @@ class EvalTrackCfg:
     """``dexdribbler eval track``.
 
     Attributes:
-        policy: zero, stand, random, a checkpoint (.pt), a policy file or ``pretrained:NAME``.
+        policy: zero, stand, random, a checkpoint (.pt), a policy file, ``pretrained:NAME`` or an
+            exported policy (.onnx, ``dexdribbler export``).
         terrain: the terrain of the headline figures (and of the JSON's top level).
         terrains: every terrain of the report (the headline one first if listed).
         num_runs: runs per terrain, in one batch.
@@ -97,10 +100,30 @@ def _scripted() -> tuple[str, ...]:
 
 
 def _trained_state(source: str) -> dict | None:
-    """A trained policy's checkpoint or policy-file state, read once; None for a scripted one."""
+    """A trained policy's checkpoint or policy-file state, read once; None for a scripted or
+    an exported (ONNX) one."""
     from dexdribbler.learning.checkpoint import load_checkpoint
 
-    return None if source in _scripted() else load_checkpoint(source)
+    return None if source in _scripted() or source.endswith(".onnx") else load_checkpoint(source)
+
+
+def _track_policy(
+    source: str, robot: str, state: dict | None, seed: int
+) -> tuple[str, Callable[[LocomotionEnv], Policy]]:
+    """The robot ``source`` drives and a builder of its policy in a track env (scripted, ONNX or
+    a checkpoint / policy file whose ``state`` was read; ``seed``: a scripted policy's)."""
+    from dexdribbler.eval.common import onnx_policy, onnx_policy_metadata, trained_robot
+    from dexdribbler.learning.checkpoint import load_policy
+    from dexdribbler.policies import scripted_policy
+
+    if source.endswith(".onnx"):
+        meta = onnx_policy_metadata(source, robot)
+        if meta["method"] != "locomotion":
+            raise ValueError(f"{source!r} is a dribbling policy ({meta['method']}): evaluate it with `eval ate`")
+        return str(meta["robot"]), lambda env: onnx_policy(source, env)
+    if state is None:
+        return robot, lambda env: scripted_policy(source, env, seed=seed)
+    return trained_robot(source, robot, state), lambda env: load_policy(source, env, state=state)
 
 
 def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: float = 20.0,
@@ -109,14 +132,10 @@ def run_track(source: str, terrain: str, num_runs: int, seed: int, duration_s: f
     """Track a command schedule on ``terrain``; the figures of the module docstring. A trained
     policy is evaluated on its own robot, a scripted one on ``robot``; the commands scale with it.
     ``state``: a trained policy's file as read by :func:`_trained_state` (read here if None)."""
-    from dexdribbler.eval.common import trained_robot
-    from dexdribbler.learning.checkpoint import load_policy
-    from dexdribbler.policies import scripted_policy
-
     state = _trained_state(source) if state is None else state
-    robot = robot if state is None else trained_robot(source, robot, state)
+    robot, make_policy = _track_policy(source, robot, state, seed)
     env = make_track_env(terrain, num_runs, seed, duration_s, robot)
-    policy = scripted_policy(source, env, seed=seed) if state is None else load_policy(source, env, state=state)
+    policy = make_policy(env)
     schedule = sample_velocity_commands(
         commands_per_run * num_runs, VelocityCommandCfg(), torch.Generator().manual_seed(seed),
         speed_scale=env.robot.speed_scale,

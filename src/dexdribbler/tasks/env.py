@@ -125,6 +125,7 @@ class DribbleEnv(VecEnv):
         self.command_scale = 1.0
         """Factor on the command ranges of new commands (a command curriculum sets it; 1: the full ranges)."""
         self._none_unstable = torch.zeros(n, dtype=torch.bool, device=dev)  # read only
+        self._no_envs = torch.zeros(n, dtype=torch.bool, device=dev)  # read only: no history to fill
         self.reward_table = RewardTable(
             self.reward_terms, self._reward_scales(), self.dt_s, dev, always=(self.tracking_term,)
         )
@@ -169,14 +170,18 @@ class DribbleEnv(VecEnv):
 
     # ------------------------------------------------------------------ rsl-rl interface
     def get_observations(self) -> TensorDict:
-        return self._observations(self.world.kinematics(self.device), add_to_history=False)
+        """The current observation groups, a pure read: the policy's history as the last reset or
+        step left it (no noise drawn), the critic and estimator groups from the current state.
+        Calling it any number of times changes nothing, so every policy meets the same runs."""
+        return self._observations(self.world.kinematics(self.device), add_to_history=False, started=self._no_envs)
 
     def reset_all(self) -> TensorDict:
         ids = torch.arange(self.num_envs, device=self.device)
         self.world.reset()
         self._start_episodes(ids)
-        self._reset_buffers(ids, self.world.kinematics(self.device))
-        return self.get_observations()
+        kinematics = self.world.kinematics(self.device)
+        self._reset_buffers(ids, kinematics)
+        return self._observations(kinematics, add_to_history=False, started=ids)  # every history filled
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg

@@ -52,16 +52,19 @@ class ObservationGroups:
 
     def compute(self, ctx: StepContext, add_to_history: bool, started: torch.Tensor) -> TensorDict:
         """The groups for the state in ``ctx``: the noisy step enters the history (``add_to_history``);
-        the envs ``started`` (bool or ids) get their whole history filled with it."""
-        uniform = torch.from_numpy(self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32))
+        the envs ``started`` (bool or ids) get their whole history filled with it. With neither, the
+        history is read as it is and no noise is drawn: the call changes nothing (``get_observations``)."""
         clean = concat(self.policy, ctx) * self.scale
-        # clean + (2 u - 1) n = (clean - n) + u 2n
-        noisy = torch.addcmul(clean - self.noise, uniform.to(self.device), self._noise_span)
-        noisy = noisy.clamp_(-self.clip, self.clip)
         critic = torch.cat([clean, concat(self.privileged, ctx)], dim=-1).clamp_(-self.clip, self.clip)
-        if add_to_history:
-            self.history.push(noisy)
-        self.history.fill(noisy, started)
+        fill = bool(started.any()) if started.dtype == torch.bool else started.numel() > 0
+        if add_to_history or fill:
+            uniform = torch.from_numpy(self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32))
+            # clean + (2 u - 1) n = (clean - n) + u 2n
+            noisy = torch.addcmul(clean - self.noise, uniform.to(self.device), self._noise_span)
+            noisy = noisy.clamp_(-self.clip, self.clip)
+            if add_to_history:
+                self.history.push(noisy)
+            self.history.fill(noisy, started)
         return TensorDict(
             {"policy": self.history.flat(), "critic": critic, "estimator": concat(self.estimator, ctx)},
             batch_size=[self.num_envs],
