@@ -1,10 +1,11 @@
 """Sim-to-sim: the dribble-and-stop through the deployment runtime against ``eval stop``.
 
 Runs ``--runs`` deployments of ``--policy`` on the simulated robot process (``deploy --robot sim
---script dribble-and-stop --seconds 10``, seeds 0..runs-1: perceived ball from both cameras'
-boxes through the Kalman filter, real time, the safety layer), reads each log's verdict (the
-``eval stop`` rule: ``deploy/runtime.py dribble_and_stop_verdict``), and runs ``eval stop`` with
-as many runs on ``low`` drag (the sim robot's ball has the nominal C_D 0 and no DR). Prints both
+--script dribble-and-stop --seconds 10 --terrain low --randomize``, seeds 0..runs-1: perceived
+ball from both cameras' boxes through the Kalman filter, real time, the safety layer; each world
+one draw of the training DR table with the low-drag terrain's C_D, as in ``eval stop``), reads
+each log's verdict (the ``eval stop`` rule: ``deploy/runtime.py dribble_and_stop_verdict``), and
+runs ``eval stop`` with as many runs on ``low`` drag (its own draws, from ``--seed``). Prints both
 success rates and mean forward ball distances, and each difference with its two-sided 95 %
 interval (normal approximation): the distance compares a policy that moves the ball but never
 succeeds as well.
@@ -39,23 +40,25 @@ def main() -> None:
         deployed = []
         for k in range(args.runs):
             summary = run(DeployCfg(policy=str(onnx), robot="sim", script="dribble-and-stop", seconds=10.0, seed=k,
-                                    log=str(Path(tmp) / f"log{k}.npz")))  # fmt: skip
-            deployed.append((summary["stop_success"], summary["ball_forward_m"]))
+                                    terrain="low", randomize=True, log=str(Path(tmp) / f"log{k}.npz")))  # fmt: skip
+            deployed.append((summary["stop_success"], summary["ball_forward_m"], bool(summary["stop_reason"])))
             reason = summary["stop_reason"] or "-"
             print(f"deploy {k + 1}/{args.runs}: success {summary['stop_success']:.0f}, "
                   f"ball forward {summary['ball_forward_m']:.2f} m, stop: {reason}", flush=True)  # fmt: skip
     stop = run_stop(resolve_policy_spec(args.policy), "low", args.runs, args.seed)
-    p_deploy = float(np.mean([s for s, _ in deployed]))
+    p_deploy = float(np.mean([s for s, _, _ in deployed]))
     p_eval = float(stop["success_rate"])  # type: ignore[arg-type]
     half = 1.96 * math.sqrt(max(p_deploy * (1 - p_deploy) + p_eval * (1 - p_eval), 1e-12) / args.runs)
-    print("| | success | ball forward in 5 s (m) |\n| --- | --- | --- |")
-    print(f"| deploy, sim process ({args.runs} runs) | {p_deploy:.2f} | {np.mean([f for _, f in deployed]):.2f} |")
-    print(f"| eval stop, low drag ({args.runs} runs) | {p_eval:.2f} | {stop['mean_ball_forward_m']:.2f} |")
+    f_deploy = np.array([f for _, f, _ in deployed])
+    falls = float(np.mean([d for _, _, d in deployed]))
+    print("| | success | ball forward in 5 s (m) | falls (deploy: damping stops) |\n| --- | --- | --- | --- |")
+    print(f"| deploy, sim process ({args.runs} runs) | {p_deploy:.2f} | {f_deploy.mean():.2f} | {falls:.2f} |")
+    print(f"| eval stop, low drag ({args.runs} runs) | {p_eval:.2f} | {stop['mean_ball_forward_m']:.2f} "
+          f"| {stop['fall_fraction']:.2f} |")  # fmt: skip
     if p_deploy == p_eval == 0.0:
         print("success: no run succeeded either way (the policy does not dribble)")
     else:
         print(f"success: difference {p_deploy - p_eval:+.2f} (95 % interval +-{half:.2f})")
-    f_deploy = np.array([f for _, f in deployed])
     f_eval = np.asarray(stop["ball_forward_m"], dtype=float)
     half_m = 1.96 * math.sqrt(f_deploy.var(ddof=1 if args.runs > 1 else 0) / args.runs
                               + f_eval.var(ddof=1 if args.runs > 1 else 0) / args.runs)  # fmt: skip

@@ -150,6 +150,24 @@ def test_a_sim_run_soft_starts_logs_every_step_and_replays_exactly(onnx_policy: 
     assert log.read_bytes() == before
 
 
+def test_the_sim_robot_draws_its_world_like_the_evaluation_env_when_asked() -> None:
+    """``--randomize``: one draw of the training DR table per seed (the terrain's drag range), the
+    same draw for the same seed; otherwise the nominal world (the terrain's nominal drag)."""
+
+    def draw(seed: int, terrain: str, randomize: bool) -> tuple[float, float]:
+        robot = SimRobot(seed=seed, terrain=terrain, randomize=randomize)
+        p = robot.world.randomizer.params
+        out = float(p.ball_drag[0, 0]), float(p.foot_friction[0, 0])
+        robot.close()
+        return out
+
+    drags = [draw(seed, "low", True) for seed in range(4)]
+    assert all(-0.1 <= d < 0.1 for d, _ in drags) and len(set(drags)) == 4
+    assert draw(2, "low", True) == drags[2]
+    assert draw(0, "low", False)[0] == 0.0 and draw(0, "flat", False)[0] == pytest.approx(0.2)
+    assert draw(0, "low", False)[1] == draw(1, "low", False)[1]  # nominal friction whatever the seed
+
+
 def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,vx,vy\n0,1,0\n1,fast,0\n")
@@ -162,6 +180,8 @@ def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path
         OnnxPolicy(bad)
     with pytest.raises(ValueError, match="--robot must be one of"):
         DeployCfg(robot="go2")
+    with pytest.raises(ValueError, match=r"--terrain must be one of .* got 'ice'"):
+        DeployCfg(terrain="ice")
     from dexdribbler.deploy.runtime import Runtime
 
     robot = SimRobot()

@@ -229,3 +229,10 @@ def test_the_dribble_and_stop_verdict_of_a_log_is_eval_stops() -> None:
     assert dribble_and_stop_verdict(standing, dt) == {"stop_success": 0.0, "ball_forward_m": 0.0,
                                                       "max_ball_distance_m": pytest.approx(0.3)}  # fmt: skip
     assert dribble_and_stop_verdict({**log, "truth_w": np.full_like(truth, np.nan)}, dt) == {}  # a real robot
+    # a fall (damping stop) 2 s into the dribble ends the run 1 s later: judged where it ended
+    ended = {k: v[: soft + 150].copy() for k, v in log.items()}
+    ended["mode"][soft + 100 :] = 2
+    verdict = dribble_and_stop_verdict(ended, dt)
+    assert verdict["stop_success"] == 0.0 and verdict["ball_forward_m"] == pytest.approx(149 * dt, abs=1e-9)
+    short = {k: v[: soft + 150] for k, v in log.items()}  # too short for the script, no fault: no verdict
+    assert dribble_and_stop_verdict(short, dt) == {}

@@ -1,7 +1,8 @@
 """Robots behind the runtime's one interface: state in, joint targets with PD gains out,
 camera frames as they arrive.
 
-``SimRobot`` is the simulated Go1 and ball (one MuJoCo world, no domain randomisation), stepped
+``SimRobot`` is the simulated Go1 and ball (one MuJoCo world: the nominal robot and ball, or
+one draw of the training DR table, ``randomize``), stepped
 in lock-step with the runtime: each ``send`` advances it by one control period
 (``--robot sim-lockstep``: exact, repeatable, as fast as it computes). The same world run as its
 own real-time process behind UDP and shared memory is ``--robot sim`` (``deploy/sim_server.py``,
@@ -107,15 +108,18 @@ def silhouette_box(
 
 
 class SimRobot:
-    """The simulated Go1 with a ball (see module docstring)."""
+    """The simulated Go1 with a ball (see module docstring); ``randomize``: its parameters drawn
+    from the training DR table (``DomainRandCfg()``, the ball drag from ``terrain``'s range) with
+    ``seed``, as in the evaluation env; otherwise the nominal ones."""
 
     def __init__(
-        self, seed: int = 0, ball_ahead_m: float = 0.4, camera_rate_hz: float = 30.0, terrain: str = "flat"
-    ) -> None:
+        self, seed: int = 0, ball_ahead_m: float = 0.4, camera_rate_hz: float = 30.0, terrain: str = "flat",
+        randomize: bool = False,
+    ) -> None:  # fmt: skip
         from dexdribbler.sim.terrains import TerrainCfg
 
         cfg = WorldCfg(
-            terrain=TerrainCfg(name=terrain), randomization=DomainRandCfg(enabled=False), init_yaw_range_rad=0.0
+            terrain=TerrainCfg(name=terrain), randomization=DomainRandCfg(enabled=randomize), init_yaw_range_rad=0.0
         )
         self.world = World(cfg, 1, seed=seed, threads=1)
         self.joint_names = self.world.robot.joint_names

@@ -59,6 +59,11 @@ class DeployCfg:
         joystick: a Linux joystick device (``/dev/input/js0``): the left stick; overrides the above.
         max_command_mps: (keyboard, joystick) the largest command per axis (m/s).
         ball_ahead_m: (sim) the ball's start, this far ahead of the robot.
+        terrain: (sim) the simulated world's terrain (``flat``: the nominal ball drag C_D 0.2
+            unless ``randomize``; ``low``, ``mid``, ... as in ``dexdribbler eval``).
+        randomize: (sim) draw the world's parameters from the training DR table with ``seed``
+            (ball drag from the terrain's range), as the evaluation protocols do; off: the
+            nominal robot and ball.
         camera_rate_hz: (sim) frame rate of each camera.
         cameras: (sim) ``boxes``: the process sends the ball's exact box per frame;
             ``images``: it renders each fisheye frame and the runtime runs ``detector`` on it.
@@ -86,6 +91,8 @@ class DeployCfg:
     joystick: str | None = None
     max_command_mps: float = 1.5
     ball_ahead_m: float = 0.35
+    terrain: str = "flat"
+    randomize: bool = False
     camera_rate_hz: float = 30.0
     cameras: str = "boxes"
     detector: str | None = None
@@ -116,6 +123,10 @@ class DeployCfg:
             raise ValueError(f"--script must be one of {list(SCRIPTS)}, got {self.script!r}")
         if not self.camera_rate_hz > 0:
             raise ValueError(f"--camera-rate-hz must be > 0, got {self.camera_rate_hz}")
+        from dexdribbler.sim.terrains import available_terrains
+
+        if self.terrain not in available_terrains():
+            raise ValueError(f"--terrain must be one of {available_terrains()}, got {self.terrain!r}")
 
     def command_source(self) -> Schedule | KeyboardCommand | JoystickCommand:
         """The source of the ball command (``deploy/commands.py``)."""
@@ -245,7 +256,8 @@ def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
     from dexdribbler.deploy.robots import SimRobot
 
     if cfg.robot == "sim-lockstep":
-        return SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz)
+        return SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz,
+                        terrain=cfg.terrain, randomize=cfg.randomize)  # fmt: skip
     from dexdribbler.deploy.sim_client import SimProcessRobot
     from dexdribbler.deploy.sim_server import SimServerCfg
     from dexdribbler.perception.detector import BallDetector
@@ -264,7 +276,7 @@ def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
         return Go1Robot(get_robot("go1").joint_names, detector, devices)  # type: ignore[arg-type]
     server = SimServerCfg(
         client_port=0, seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz,
-        cameras=cfg.cameras, image_scale=cfg.image_scale,
+        cameras=cfg.cameras, image_scale=cfg.image_scale, terrain=cfg.terrain, randomize=cfg.randomize,
     )  # fmt: skip
     return SimProcessRobot(server, detector, state_wait_s=safety.state_timeout_s)
 
@@ -323,20 +335,23 @@ def run(cfg: DeployCfg) -> dict[str, float]:
 def dribble_and_stop_verdict(a: dict[str, np.ndarray], dt_s: float) -> dict[str, float]:
     """The ``eval stop`` verdict of a ``--script dribble-and-stop`` run from its log, where the
     robot knows the truth (sim): success (ball within 0.5 m throughout, no damping stop, the ball
-    carried at least half the commanded 5 m before the stop) and the ball's forward distance;
-    empty when the run is too short or the truth unknown."""
+    carried at least half the commanded 5 m before the stop) and the ball's forward distance (at
+    the command's stop, or at the damping stop that ended the run before it: a fall, as in
+    ``eval stop``); empty when the run is too short for the script or the truth unknown."""
     from dexdribbler.eval.experiments import stop_verdict
     from dexdribbler.utils.rotations import yaw_from_quat
 
     policy = np.flatnonzero(a["mode"] >= 1)
     (t_stop, _, _), (t_go, speed, _) = SCRIPTS["dribble-and-stop"][1], SCRIPTS["dribble-and-stop"][0]
     switch = round((t_stop - t_go) / dt_s)
+    stopped = np.array([(a["mode"][policy] == 2).any()])
+    if len(policy) <= switch and stopped[0] and len(policy) > 0:
+        switch = len(policy) - 1  # a damping stop ended the run during the dribble: judged where it ended
     if len(policy) <= switch or not np.isfinite(a["truth_w"][policy]).all():
         return {}
     truth = a["truth_w"][policy]
     yaw = float(yaw_from_quat(torch.as_tensor(a["quat_wxyz"][policy[0]])[None])[0])
     heading = np.array([[math.cos(yaw), math.sin(yaw)]])
-    stopped = np.array([(a["mode"][policy] == 2).any()])
     success, distance, travelled = stop_verdict(truth[:, None, 3:5], truth[:, None, 0:2], heading, switch, stopped,
                                                 speed * (t_stop - t_go))  # fmt: skip
     return {"stop_success": float(success[0]), "ball_forward_m": float(travelled[0]),

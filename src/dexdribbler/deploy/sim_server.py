@@ -43,6 +43,7 @@ class SimServerCfg:
         seed: world seed.
         ball_ahead_m: the ball's start, this far ahead of the robot.
         terrain: terrain name.
+        randomize: draw the world from the training DR table with ``seed`` (``SimRobot``).
         camera_rate_hz: frame rate of each camera.
         cameras: ``boxes`` (exact ball boxes) or ``images`` (rendered frames in shared memory).
         shm_names: (images) the two shared-memory blocks, front then down camera.
@@ -54,6 +55,7 @@ class SimServerCfg:
     seed: int = 0
     ball_ahead_m: float = 0.35
     terrain: str = "flat"
+    randomize: bool = False
     camera_rate_hz: float = 30.0
     cameras: str = "boxes"
     shm_names: tuple[str, ...] = ()
@@ -106,7 +108,7 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
     """Run the robot until QUIT or the parent's exit (module docstring); returns a summary."""
     torch.set_num_threads(1)
     robot = SimRobot(seed=cfg.seed, ball_ahead_m=cfg.ball_ahead_m, camera_rate_hz=cfg.camera_rate_hz,
-                     terrain=cfg.terrain)  # fmt: skip
+                     terrain=cfg.terrain, randomize=cfg.randomize)  # fmt: skip
     cameras = _Cameras(robot, cfg) if cfg.cameras == "images" else None
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
