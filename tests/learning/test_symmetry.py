@@ -79,6 +79,7 @@ def test_the_mirrored_robot_sees_the_mirrored_observations_step_after_step() -> 
     _mirrored_pair(env)
     command, mirrored = torch.tensor([0.6, -0.4, 0.5]), torch.tensor([0.6, 0.4, -0.5])  # (vx, vy, yaw rate)
     env.velocity_command[0], env.velocity_command[1] = command, mirrored
+    env.reset_history()  # the hand-set commands into the history (reading the observations changes nothing)
     # the hand-set pair itself: every block of every group exactly mirrored (the signs and orders)
     assert _worst(env.get_observations(), mirror) < 1e-4
     gen = torch.Generator().manual_seed(5)

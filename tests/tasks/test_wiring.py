@@ -204,7 +204,12 @@ def test_the_timeout_ends_every_episode_at_its_length_and_is_not_a_failure() -> 
 
 def test_policy_noise_has_each_terms_amplitude_and_the_other_groups_none() -> None:
     env = _env(num_envs=4)
-    draws = torch.stack([env.get_observations()["policy"].reshape(4, 25, -1)[:, -1].clone() for _ in range(300)])
+
+    def draw() -> torch.Tensor:  # a fresh noisy observation of the same state (reading alone draws none)
+        env.reset_history()
+        return env.get_observations()["policy"].reshape(4, 25, -1)[:, -1].clone()
+
+    draws = torch.stack([draw() for _ in range(300)])
     critic = torch.stack([env.get_observations()["critic"].clone() for _ in range(3)])
     estimator = torch.stack([env.get_observations()["estimator"].clone() for _ in range(3)])
     spread = (draws.amax(dim=0) - draws.amin(dim=0)).amax(dim=0) / 2  # half-width per value
