@@ -63,6 +63,12 @@ def main() -> None:
     half_m = 1.96 * math.sqrt(f_deploy.var(ddof=1 if args.runs > 1 else 0) / args.runs
                               + f_eval.var(ddof=1 if args.runs > 1 else 0) / args.runs)  # fmt: skip
     print(f"ball forward: difference {f_deploy.mean() - f_eval.mean():+.2f} m (95 % interval +-{half_m:.2f})")
+    q_eval = float(stop["fall_fraction"])  # type: ignore[arg-type]
+    half_f = 1.96 * math.sqrt(max(falls * (1 - falls) + q_eval * (1 - q_eval), 1e-12) / args.runs)
+    print(
+        f"falls: difference {falls - q_eval:+.2f} (95 % interval +-{half_f:.2f}; the rules differ: a damping stop "
+        "(tilt, stale state) against the trunk, a hip or a thigh on the ground)"
+    )
 
 
 if __name__ == "__main__":

@@ -299,7 +299,8 @@ def run(cfg: DeployCfg) -> dict[str, float]:
         if robot is not None:
             robot.close()
         raise
-    log = StepLog({"policy": cfg.policy, "robot": cfg.robot, "control_rate_hz": policy.meta.control_rate_hz})
+    world = {"seed": cfg.seed, "terrain": cfg.terrain, "randomize": cfg.randomize} if cfg.robot != "go1" else {}
+    log = StepLog({"policy": cfg.policy, "robot": cfg.robot, "control_rate_hz": policy.meta.control_rate_hz, **world})
     stop = {"signal": 0}
     previous = signal.signal(signal.SIGINT, lambda signum, _f: stop.update(signal=signum))
     steps = round((cfg.seconds + cfg.safety.soft_start_s) / runtime.dt_s)
@@ -335,9 +336,11 @@ def run(cfg: DeployCfg) -> dict[str, float]:
 def dribble_and_stop_verdict(a: dict[str, np.ndarray], dt_s: float) -> dict[str, float]:
     """The ``eval stop`` verdict of a ``--script dribble-and-stop`` run from its log, where the
     robot knows the truth (sim): success (ball within 0.5 m throughout, no damping stop, the ball
-    carried at least half the commanded 5 m before the stop) and the ball's forward distance (at
-    the command's stop, or at the damping stop that ended the run before it: a fall, as in
-    ``eval stop``); empty when the run is too short for the script or the truth unknown."""
+    carried at least half the commanded 5 m before the stop) and the ball's forward distance at
+    the command's stop; a run that a damping stop ended before it is a fall (as in ``eval
+    stop``), its distance taken at the log's last step (the run ends 1 s after the stop, where
+    ``eval stop`` goes on to 5 s); empty when the run is too short for the script or the truth
+    unknown."""
     from dexdribbler.eval.experiments import stop_verdict
     from dexdribbler.utils.rotations import yaw_from_quat
 
