@@ -182,6 +182,8 @@ def test_bad_input_is_refused_before_the_robot_moves(onnx_policy: Path, tmp_path
         DeployCfg(robot="go2")
     with pytest.raises(ValueError, match=r"--terrain must be one of .* got 'ice'"):
         DeployCfg(terrain="ice")
+    with pytest.raises(ValueError, match="--terrain and --randomize set the simulated world"):
+        DeployCfg(robot="go1", detector="d.pt", randomize=True)
     from dexdribbler.deploy.runtime import Runtime
 
     robot = SimRobot()

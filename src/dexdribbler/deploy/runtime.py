@@ -127,6 +127,10 @@ class DeployCfg:
 
         if self.terrain not in available_terrains():
             raise ValueError(f"--terrain must be one of {available_terrains()}, got {self.terrain!r}")
+        if self.robot == "go1" and (self.terrain != "flat" or self.randomize):
+            raise ValueError(
+                "--terrain and --randomize set the simulated world (--robot sim or sim-lockstep), not a Go1's"
+            )
 
     def command_source(self) -> Schedule | KeyboardCommand | JoystickCommand:
         """The source of the ball command (``deploy/commands.py``)."""
