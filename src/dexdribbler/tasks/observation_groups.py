@@ -56,8 +56,8 @@ class ObservationGroups:
         history is read as it is and no noise is drawn: the call changes nothing (``get_observations``)."""
         clean = concat(self.policy, ctx) * self.scale
         critic = torch.cat([clean, concat(self.privileged, ctx)], dim=-1).clamp_(-self.clip, self.clip)
-        fill = bool(started.any()) if started.dtype == torch.bool else started.numel() > 0
-        if add_to_history or fill:
+        # a step always draws (no check of ``started`` on the step's path); a read draws only to fill
+        if add_to_history or (bool(started.any()) if started.dtype == torch.bool else started.numel() > 0):
             uniform = torch.from_numpy(self.noise_rng.random((self.num_envs, self.step_obs_dim), dtype=np.float32))
             # clean + (2 u - 1) n = (clean - n) + u 2n
             noisy = torch.addcmul(clean - self.noise, uniform.to(self.device), self._noise_span)
