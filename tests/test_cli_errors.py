@@ -34,6 +34,7 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
         (["deploy", "--cameras", "images"], "--cameras images needs --robot sim and --detector"),
         (["deploy", "--joystick", str(tmp / "no_js"), "--log", str(tmp / "j" / "log.npz")], "cannot open it"),
         (["bench", "deploy", "--steps", "0"], "--steps must be >= 1"),
+        (["bench", "deploy", "--engine", "tvm"], "--engine"),
         (["deploy", "--policy", str(tmp / "junk.onnx"), "--log", str(tmp / "d" / "log.npz")], "is not an ONNX graph"),
         (["deploy", "--command-file", str(tmp / "bad.csv")], "line 2 ['1', 'x', '0'] is not t_s,vx_mps,vy_mps"),
         (["deploy", "replay", str(tmp / "missing.npz")], "does not exist"),

@@ -129,7 +129,9 @@ def test_rendered_frames_reach_the_detector_inside_the_loop(onnx_policy: Path, t
                     camera_rate_hz=4.0, log=str(log),
                     safety=SafetyCfg(soft_start_s=0.3, state_timeout_s=10.0, camera_timeout_s=None))  # fmt: skip
     summary = run(cfg)
-    assert summary["steps"] == 25 and summary["robot_detect_ms_p50"] > 0
+    assert summary["steps"] == 25
+    frames_ms = read_log(log)[1]["frames_ms"]  # the detector's time, in the steps whose frames arrived
+    assert frames_ms.max() > 1.0 and summary["period_ms_p99"] >= summary["compute_ms_p99"]
     with pytest.raises(ValueError, match="needs --robot sim and --detector"):
         DeployCfg(cameras="images")
 
@@ -204,7 +206,7 @@ def test_the_deploy_benchmark_reports_loop_and_detector_times(capsys) -> None:
     assert 0 < out["loop_ms_p50"] <= out["loop_ms_p99"] and 0 < out["detector_ms_p50"] <= out["detector_ms_p99"]
     assert out["period_with_two_frames_ms"] == pytest.approx(out["loop_ms_p99"] + out["detector_two_ms_p99"])
     assert out["detector_two_ms_p50"] > out["detector_ms_p50"]  # two frames cost more than one
-    assert "| detector per frame (232 x 200 px" in capsys.readouterr().out
+    assert "| detector per frame (232 x 200 px, onnxruntime" in capsys.readouterr().out  # the runtime's engine
 
 
 def test_the_dribble_and_stop_verdict_of_a_log_is_eval_stops() -> None:

@@ -128,3 +128,28 @@ def test_a_detector_file_with_a_pickle_payload_is_refused_without_running_it(tmp
     with pytest.raises(ValueError, match="not a dexdribbler detector checkpoint"):
         BallDetector.load(str(tmp_path / "evil.pt"))
     assert not (tmp_path / "ran").exists()
+
+
+@pytest.mark.parametrize("flip", [True, False])
+def test_both_engines_find_the_same_boxes_and_a_bad_engine_is_refused(flip: bool) -> None:
+    from dexdribbler.perception.detector import BallDetector
+
+    torch.manual_seed(0)
+    net = BallNet(width=8).eval()
+    for m in net.modules():  # running statistics away from (0, 1), so that the graph's folded BN is checked
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.2, 0.2)
+            m.running_var.uniform_(0.5, 2.0)
+    images = np.random.default_rng(0).integers(0, 255, size=(3, 64, 96, 3), dtype=np.uint8)
+    torch_det = BallDetector(net, (96, 64), min_score=0.0, flip_test=flip)
+    ort_det = BallDetector(net, (96, 64), min_score=0.0, flip_test=flip, engine="onnxruntime")
+    with torch.inference_mode():
+        expected = torch_det.head(images)
+    torch.testing.assert_close(ort_det.head(images), expected, atol=1e-4, rtol=1e-4)
+    for a, b in zip(torch_det.detect(images), ort_det.detect(images), strict=True):
+        np.testing.assert_allclose(a[0], b[0], atol=1e-3)
+        assert abs(a[1] - b[1]) < 1e-4
+    assert ort_det._session is not None  # the graph ran, not the module
+    assert ort_det.head(images[:1]).shape == expected[:1].shape  # the graph takes any batch size
+    with pytest.raises(ValueError, match="engine 'tensorrt' is not one of torch, onnxruntime"):
+        BallDetector(net, (96, 64), engine="tensorrt")  # type: ignore[arg-type]

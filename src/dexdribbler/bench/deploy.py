@@ -6,8 +6,8 @@ frame, against the 20 ms control period.
   safety), ``steps`` steps each; p50 and p99 of each run's per-step compute, the median over runs.
 - ``detector``: ``frames`` single-image calls of the ball detector (a ``perception train``
   checkpoint, or an untrained network of the default width, which costs the same) at its image
-  size, with the default flip test, on one frame and on both cameras' frames in one call; p50
-  and p99.
+  size, with the default flip test, on the runtime's engine (onnxruntime; ``--engine torch`` for
+  the module), on one frame and on both cameras' frames in one call; p50 and p99.
 - ``pipeline``: the compute of one period in which both cameras' frames arrive (loop p99 plus
   the p99 of one detector call on both frames, as the runtime batches them), and the share of
   one core the whole pipeline keeps busy with both cameras at ``camera_rate_hz`` (loop p50 at
@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dexdribbler.perception.detector import ENGINES, Engine
 from dexdribbler.utils.threads import torch_threads
 
 
@@ -39,7 +40,8 @@ class BenchDeployCfg:
         repeats: loop runs; the figures are their median.
         frames: detector calls.
         camera_rate_hz: each camera's frame rate for the pipeline's load.
-        threads: torch threads for the detector (the loop's policy runs in onnxruntime).
+        threads: the detector's threads (the loop's policy runs on one).
+        engine: what runs the detector: ``onnxruntime`` (the runtime's) or ``torch``.
     """
 
     policy: str = "pretrained:go1_dexdribbler"
@@ -50,8 +52,11 @@ class BenchDeployCfg:
     frames: int = 100
     camera_rate_hz: float = 30.0
     threads: int = 1
+    engine: Engine = "onnxruntime"
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ValueError(f"--engine {self.engine!r} is not one of {', '.join(ENGINES)}")
         for name in ("steps", "repeats", "frames", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name} must be >= 1, got {getattr(self, name)}")
@@ -82,11 +87,11 @@ def detector_figures(cfg: BenchDeployCfg) -> dict[str, float]:
     from dexdribbler.perception.detector import BallDetector, BallNet
 
     if cfg.detector is not None:
-        detector = BallDetector.load(cfg.detector)
+        detector = BallDetector.load(cfg.detector, engine=cfg.engine, threads=cfg.threads)
         height, width = detector.height, detector.width
     else:
         height, width, _ = image_shape(cfg.image_scale)
-        detector = BallDetector(BallNet(), (width, height))
+        detector = BallDetector(BallNet(), (width, height), engine=cfg.engine, threads=cfg.threads)
     images = np.random.default_rng(0).integers(0, 255, size=(2, height, width, 3), dtype=np.uint8)
     out: dict[str, float] = {}
     with torch_threads(cfg.threads):
@@ -115,7 +120,7 @@ def main(cfg: BenchDeployCfg) -> dict[str, object]:
         f"{out['loop_ms_p50']:.2f} / {out['loop_ms_p99']:.2f} ms (p99 of the runs: {runs}) |"
     )
     print(
-        f"| detector per frame ({out['image_px']} px, {cfg.threads} thread), p50 / p99 | "
+        f"| detector per frame ({out['image_px']} px, {cfg.engine}, {cfg.threads} thread), p50 / p99 | "
         f"{out['detector_ms_p50']:.2f} / {out['detector_ms_p99']:.2f} ms |"
     )
     print(

@@ -5,7 +5,9 @@ written atomically at the end of a run (also after a fault or Ctrl-C), plus ``he
 JSON string: policy, robot, rate, the run's summary). Fields, per step:
 
 - ``time_s`` (robot clock), ``mode`` (0 soft start, 1 policy, 2 damping stop), ``compute_ms``
-  (observer + observation + policy + safety of the step);
+  (observer + observation + policy + safety of the step), ``frames_ms`` (the robot's camera
+  frames of the step: the detector on both cameras' new images where it runs one; their sum
+  is the step's whole pipeline, ``period_ms_p99`` of the summary);
 - ``joint_pos_rad``, ``joint_vel_radps`` (12), ``quat_wxyz`` (4), ``gyro_radps`` (3): the state read;
 - ``detections`` (2, 5): each camera's box (x_min, y_min, x_max, y_max, confidence) of a frame
   that arrived that step, NaN otherwise; ``filter_x`` (4: position, velocity) and
@@ -50,7 +52,7 @@ class StepLog:
     def summary(self) -> dict[str, float]:
         if not self.rows:
             return {"steps": 0.0, "compute_ms_p50": float("nan"), "compute_ms_p99": float("nan"),
-                    "ball_rmse_m": float("nan")}  # fmt: skip
+                    "period_ms_p99": float("nan"), "ball_rmse_m": float("nan")}  # fmt: skip
         a = self.arrays()
         policy = a["mode"] == 1
         err = np.linalg.norm(a["ball_obs_b"][:, :2] - a["ball_truth_b"][:, :2], axis=1)[policy]
@@ -60,6 +62,7 @@ class StepLog:
             "policy_steps": float(policy.sum()),
             "compute_ms_p50": float(np.percentile(a["compute_ms"], 50)),
             "compute_ms_p99": float(np.percentile(a["compute_ms"], 99)),
+            "period_ms_p99": float(np.percentile(a["compute_ms"] + a["frames_ms"], 99)),
             "ball_rmse_m": float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
         }
 
@@ -181,6 +184,8 @@ def _plot(a: dict[str, np.ndarray], out: str) -> None:
         axes[1].plot(t, a["ball_truth_b"][:, i], "--", label=f"ball {name} true")
     axes[1].set_ylabel("m (body)")
     axes[2].plot(t, a["compute_ms"], label="loop compute")
+    if "frames_ms" in a:  # logs from before 2026-12-21 lack it
+        axes[2].plot(t, a["compute_ms"] + a["frames_ms"], lw=0.8, label="with the camera frames (detector)")
     axes[2].set_ylabel("ms")
     axes[2].set_xlabel("s")
     for ax in axes:

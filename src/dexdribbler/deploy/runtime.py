@@ -198,10 +198,11 @@ class Runtime:
     def step(self, command_w: np.ndarray, log: StepLog) -> str:
         """One control period; returns the mode it ran in (``MODES``)."""
         state = self.robot.read_state()
-        t0 = time.perf_counter()
         now_s = self.robot.time_s
-        frames = self.robot.frames()
-        truth_b, truth_w = self.robot.ball_truth_b(), self.robot.truth_w()
+        truth_b, truth_w = self.robot.ball_truth_b(), self.robot.truth_w()  # the log's, where known
+        t_frames = time.perf_counter()
+        frames = self.robot.frames()  # through the detector where the robot's frames are images
+        t0 = time.perf_counter()
         up_b = -projected_gravity(state.quat_wxyz)
         ball_b, lost = self._ball(frames, state, up_b)
         command_w = self.ball_loss.command(command_w)
@@ -230,7 +231,8 @@ class Runtime:
                 ball_truth_b=np.full(3, np.nan) if truth_b is None else truth_b, ball_lost=float(lost),
                 truth_w=np.full(6, np.nan) if truth_w is None else truth_w,
                 filter_x=self.observer.filter.x, filter_p_diag=np.diag(self.observer.filter.P),
-                detections=_detections(frames), compute_ms=compute_ms, estimate=self.estimate)  # fmt: skip
+                detections=_detections(frames), compute_ms=compute_ms, frames_ms=(t0 - t_frames) * 1e3,
+                estimate=self.estimate)  # fmt: skip
         return mode
 
 
@@ -269,7 +271,7 @@ def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
     detector = None
     if cfg.detector is not None:
         try:
-            detector = BallDetector.load(cfg.detector)
+            detector = BallDetector.load(cfg.detector, engine="onnxruntime")  # as the policy: ~1.6x torch's speed
         except (ValueError, FileNotFoundError) as exc:
             raise DeployError(f"--detector {cfg.detector}: {exc}") from None
     if cfg.robot == "go1":
@@ -368,7 +370,8 @@ def dribble_and_stop_verdict(a: dict[str, np.ndarray], dt_s: float) -> dict[str,
 def main(cfg: DeployCfg) -> dict[str, float]:
     summary = run(cfg)
     print(f"wrote {cfg.log}: {summary['steps']:.0f} steps, loop compute p50 {summary['compute_ms_p50']:.2f} ms, "
-          f"p99 {summary['compute_ms_p99']:.2f} ms; ball observed-vs-true RMSE {summary['ball_rmse_m']:.3f} m"
+          f"p99 {summary['compute_ms_p99']:.2f} ms, with the frames p99 {summary['period_ms_p99']:.2f} ms; "
+          f"ball observed-vs-true RMSE {summary['ball_rmse_m']:.3f} m"
           + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else ""))  # fmt: skip
     if "stop_success" in summary:
         verdict = "success" if summary["stop_success"] else "no success"

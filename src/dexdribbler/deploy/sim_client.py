@@ -4,7 +4,7 @@ The runtime sees a :class:`~dexdribbler.deploy.robots.Robot`: ``read_state`` wai
 next state datagram (up to ``state_wait_s``; the watchdog decides what a late one means),
 ``send`` sends the joint targets and gains, ``frames`` returns the camera frames that arrived:
 the ball boxes the process sent, or, with rendered images, the detector's box on each new image
-(the new frames of a period in one detector call, whose time is kept in ``detect_ms``).
+(the new frames of a period in one detector call; the runtime logs its time, ``frames_ms``).
 Everything crosses 127.0.0.1 or shared memory; nothing of the process's world is visible here.
 """
 
@@ -71,7 +71,6 @@ class SimProcessRobot:
                                         stdout=subprocess.PIPE, stderr=self.stderr)  # fmt: skip
         self.server: tuple[str, int] | None = None
         self.boxes: list[CameraFrame] = []
-        self.detect_ms: list[float] = []
         self.seq, self.last_seq = 0, -1
         self.state: wire.StatePacket | None = None
         self.arrived = 0.0
@@ -132,9 +131,7 @@ class SimProcessRobot:
         new = [(k, *frame) for k, slot in enumerate(self.slots) if (frame := slot.read_new()) is not None]
         if new:
             assert self.detector is not None
-            t0 = time.perf_counter()
             out += detect_frames(self.detector, new, self.image_scale)
-            self.detect_ms.append((time.perf_counter() - t0) * 1e3)
         return out
 
     def ball_truth_b(self) -> np.ndarray | None:
@@ -158,7 +155,4 @@ class SimProcessRobot:
         for slot in self.slots:
             slot.close()
         self.stderr.close()
-        if self.detect_ms:
-            p50, p99 = np.percentile(self.detect_ms, [50, 99])
-            summary["detect_ms_p50"], summary["detect_ms_p99"] = float(p50), float(p99)
         return summary

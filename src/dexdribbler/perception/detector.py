@@ -14,11 +14,19 @@ Training targets (``encode``): a Gaussian heatmap around the box centre (sigma f
 size, at least one cell), offset and size at the centre cell. Loss: the CenterNet focal loss
 on the heatmap plus L1 on offset and log-size at the centre cell.
 Decoding (``decode``): 3x3 max-pool peak picking, the top ``k`` peaks as scored boxes.
+
+Inference engines (``BallDetector(engine=...)``): ``torch`` runs the module; ``onnxruntime``
+runs its ONNX graph (:func:`onnx_graph`, the flip test inside), built once from the network on
+the first call, on ``threads`` cores: the deployment runtime's choice, about 1.6x faster a
+frame on a 2-core CPU (``dexdribbler bench deploy``, docs/deployment.md). Both give the same
+head outputs to 1e-4 (``tests/perception/test_detector.py``).
 """
 
 from __future__ import annotations
 
+import io
 import math
+from typing import Literal
 
 import numpy as np
 import torch
@@ -135,6 +143,23 @@ def infer(net: BallNet, images: torch.Tensor, flip: bool = False) -> torch.Tenso
     return torch.cat([logit(prob)[:, None], logit(offset_x)[:, None], logit(offset_y)[:, None], size], dim=1)
 
 
+def onnx_graph(net: BallNet, height: int, width: int, flip: bool = FLIP_TEST) -> bytes:
+    """The network as one ONNX graph, images (batch, 3, height, width) -> head outputs (with
+    ``flip``: :func:`infer`'s test-time flip inside)."""
+    net.eval()
+    module = FlipTest(net).eval() if flip else net
+    buffer = io.BytesIO()
+    torch.onnx.export(
+        module, torch.zeros(1, 3, height, width), buffer, input_names=["image"], output_names=["head"],
+        dynamic_axes={"image": {0: "batch"}, "head": {0: "batch"}}, dynamo=False,
+    )  # fmt: skip
+    return buffer.getvalue()
+
+
+Engine = Literal["torch", "onnxruntime"]
+ENGINES = ("torch", "onnxruntime")
+
+
 def decode(output: torch.Tensor, k: int = 5) -> list[list[tuple[np.ndarray, float]]]:
     """Per image, up to ``k`` (box (x0, y0, x1, y1) px, score) pairs, best first."""
     prob = torch.sigmoid(output[:, 0])
@@ -202,17 +227,28 @@ class BallDetector:
 
     def __init__(
         self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3, validation: dict | None = None,
-        flip_test: bool = FLIP_TEST,
+        flip_test: bool = FLIP_TEST, engine: Engine = "torch", threads: int = 1,
     ) -> None:  # fmt: skip
+        if engine not in ENGINES:
+            raise ValueError(f"detector engine {engine!r} is not one of {', '.join(ENGINES)}")
+        if threads < 1:
+            raise ValueError(f"detector threads must be >= 1, got {threads}")
         self.net = net.eval()
         self.flip_test = flip_test
+        self.engine: Engine = engine
+        """What runs the network: ``torch`` or ``onnxruntime`` (module docstring)."""
+        self.threads = threads
+        """The onnxruntime engine's intra-op threads (torch's are the process's)."""
+        self._session = None
         self.validation = validation or {}
         """The checkpoint's validation metrics (AP, box-corner error in px of its images)."""
         self.width, self.height = image_size
         self.min_score = min_score
 
     @staticmethod
-    def load(path: str, min_score: float = 0.3, flip_test: bool = FLIP_TEST) -> BallDetector:
+    def load(
+        path: str, min_score: float = 0.3, flip_test: bool = FLIP_TEST, engine: Engine = "torch", threads: int = 1
+    ) -> BallDetector:
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)  # plain data: no code runs
         except Exception as exc:  # unreadable or not a torch file: one clear error
@@ -221,7 +257,21 @@ class BallDetector:
             raise ValueError(f"{path!r} is not a dexdribbler detector checkpoint (format {FORMAT!r})")
         net = BallNet(width=state["width"])
         net.load_state_dict(state["state_dict"])
-        return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"), flip_test)
+        return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"), flip_test, engine, threads)
+
+    def head(self, images: np.ndarray) -> torch.Tensor:
+        """(B, H, W, 3) uint8 frames -> head outputs (B, 5, H / 8, W / 8) by ``engine``."""
+        x = to_input(images)
+        if self.engine == "torch":
+            return infer(self.net, x, self.flip_test)
+        if self._session is None:
+            import onnxruntime as ort
+
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = options.inter_op_num_threads = self.threads
+            graph = onnx_graph(self.net, self.height, self.width, self.flip_test)
+            self._session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
+        return torch.from_numpy(self._session.run(None, {"image": x.numpy()})[0])
 
     @torch.inference_mode()
     def detect(self, images: np.ndarray) -> list[tuple[np.ndarray, float] | None]:
@@ -229,5 +279,5 @@ class BallDetector:
         ``min_score``."""
         if images.shape[1:3] != (self.height, self.width):
             raise ValueError(f"frames must be {self.height} x {self.width} px, got {images.shape[1:3]}")
-        best = [found[0] if found else None for found in decode(infer(self.net, to_input(images), self.flip_test), k=1)]
+        best = [found[0] if found else None for found in decode(self.head(images), k=1)]
         return [b if b is not None and b[1] >= self.min_score else None for b in best]

@@ -26,13 +26,13 @@ from dexdribbler.perception.detector import (
     FORMAT,
     BallDetector,
     BallNet,
-    FlipTest,
     average_precision,
     decode,
     encode,
     infer,
     iou,
     loss,
+    onnx_graph,
     to_input,
 )
 from dexdribbler.utils.atomic import atomic_path, writable_folder, write_json_atomic, write_text_atomic
@@ -190,13 +190,8 @@ def cpu_time_per_frame_ms(net: BallNet, height: int, width: int, repeats: int = 
 
 def export_onnx(net: BallNet, height: int, width: int, path: Path, flip: bool = FLIP_TEST) -> None:
     """One ONNX graph from images to head outputs (with ``flip``: the test-time flip inside)."""
-    net.eval()
-    module = FlipTest(net).eval() if flip else net
     with atomic_path(path) as tmp:
-        torch.onnx.export(
-            module, torch.zeros(1, 3, height, width), str(tmp), input_names=["image"], output_names=["head"],
-            dynamic_axes={"image": {0: "batch"}, "head": {0: "batch"}}, dynamo=False,
-        )  # fmt: skip
+        tmp.write_bytes(onnx_graph(net, height, width, flip))
 
 
 def train_detector(cfg: DetectorTrainCfg, progress: bool = True) -> dict[str, object]:
