@@ -209,3 +209,22 @@ def test_ctrl_c_ends_in_a_damping_stop_and_a_written_log(onnx_policy: Path, tmp_
     header, a = read_log(log)
     assert header["summary"]["stop_reason"] == "Ctrl-C" and a["mode"][-1] == 2
     assert (a["targets_sent_rad"][-1] == a["joint_pos_rad"][-1]).all()  # damping: hold where it is, kp 0
+
+
+def test_the_runtime_runs_the_detector_as_an_onnx_graph_and_refuses_a_bad_file(tmp_path: Path) -> None:
+    from dexdribbler.deploy.runtime import load_detector
+    from dexdribbler.perception.detector import FORMAT, BallNet
+
+    path = tmp_path / "detector.pt"
+    torch.manual_seed(0)
+    net = BallNet(width=8)
+    torch.save({"format": FORMAT, "state_dict": net.state_dict(), "width": 8, "image_size": [96, 64]}, path)
+    detector = load_detector(str(path))
+    assert detector.engine == "onnxruntime" and detector._session is not None  # built before the first frame
+    images = np.random.default_rng(0).integers(0, 255, size=(2, 64, 96, 3), dtype=np.uint8)
+    with torch.inference_mode():
+        expected = detector.net(torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0)
+    assert detector.head(images).shape == expected.shape
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(DeployError, match=r"--detector .*junk\.pt.*not a dexdribbler detector checkpoint"):
+        load_detector(str(tmp_path / "junk.pt"))

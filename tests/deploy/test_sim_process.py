@@ -130,8 +130,10 @@ def test_rendered_frames_reach_the_detector_inside_the_loop(onnx_policy: Path, t
                     safety=SafetyCfg(soft_start_s=0.3, state_timeout_s=10.0, camera_timeout_s=None))  # fmt: skip
     summary = run(cfg)
     assert summary["steps"] == 25
-    frames_ms = read_log(log)[1]["frames_ms"]  # the detector's time, in the steps whose frames arrived
-    assert frames_ms.max() > 1.0 and summary["period_ms_p99"] >= summary["compute_ms_p99"]
+    a = read_log(log)[1]
+    # the detector's time is the frames' (several ms a call), in the few steps whose frames arrived
+    assert a["frames_ms"].max() > 1.0 and np.median(a["frames_ms"]) < 0.5
+    assert summary["period_ms_p99"] == pytest.approx(np.percentile(a["compute_ms"] + a["frames_ms"], 99))
     with pytest.raises(ValueError, match="needs --robot sim and --detector"):
         DeployCfg(cameras="images")
 

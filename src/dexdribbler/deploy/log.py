@@ -6,8 +6,8 @@ JSON string: policy, robot, rate, the run's summary). Fields, per step:
 
 - ``time_s`` (robot clock), ``mode`` (0 soft start, 1 policy, 2 damping stop), ``compute_ms``
   (observer + observation + policy + safety of the step), ``frames_ms`` (the robot's camera
-  frames of the step: the detector on both cameras' new images where it runs one; their sum
-  is the step's whole pipeline, ``period_ms_p99`` of the summary);
+  frames of the step: the detector on both cameras' new images where it runs one; the p99 of
+  their sum, loop + frames, is ``period_ms_p99`` of the summary);
 - ``joint_pos_rad``, ``joint_vel_radps`` (12), ``quat_wxyz`` (4), ``gyro_radps`` (3): the state read;
 - ``detections`` (2, 5): each camera's box (x_min, y_min, x_max, y_max, confidence) of a frame
   that arrived that step, NaN otherwise; ``filter_x`` (4: position, velocity) and

@@ -33,6 +33,7 @@ from dexdribbler.deploy.policy import DeployError, ObservationBuilder, OnnxPolic
 from dexdribbler.deploy.robots import Robot
 from dexdribbler.deploy.safety import BallLoss, SafetyCfg, SoftStart, TargetLimiter, Watchdog
 from dexdribbler.perception.dataset import CAMERAS
+from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import BallObserver, Detection, MountedCamera
 from dexdribbler.sim.robots import get_robot
 
@@ -257,6 +258,15 @@ def resolve_onnx(source: str, out_dir: Path) -> Path:
     return path
 
 
+def load_detector(path: str) -> BallDetector:
+    """``--detector``: its ONNX graph on onnxruntime, as the policy runs (1.5x torch's speed a
+    frame on 2 cores, docs/deployment.md), built before the robot moves."""
+    try:
+        return BallDetector.load(path, engine="onnxruntime")
+    except (ValueError, FileNotFoundError) as exc:
+        raise DeployError(f"--detector {path}: {exc}") from None
+
+
 def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
     """The robot ``cfg.robot`` names (``ROBOTS``)."""
     from dexdribbler.deploy.robots import SimRobot
@@ -266,14 +276,8 @@ def make_robot(cfg: DeployCfg, safety: SafetyCfg) -> Robot:
                         terrain=cfg.terrain, randomize=cfg.randomize)  # fmt: skip
     from dexdribbler.deploy.sim_client import SimProcessRobot
     from dexdribbler.deploy.sim_server import SimServerCfg
-    from dexdribbler.perception.detector import BallDetector
 
-    detector = None
-    if cfg.detector is not None:
-        try:
-            detector = BallDetector.load(cfg.detector, engine="onnxruntime")  # as the policy: ~1.6x torch's speed
-        except (ValueError, FileNotFoundError) as exc:
-            raise DeployError(f"--detector {cfg.detector}: {exc}") from None
+    detector = load_detector(cfg.detector) if cfg.detector is not None else None
     if cfg.robot == "go1":
         from dexdribbler.deploy.go1 import Go1Robot
 

@@ -16,10 +16,11 @@ on the heatmap plus L1 on offset and log-size at the centre cell.
 Decoding (``decode``): 3x3 max-pool peak picking, the top ``k`` peaks as scored boxes.
 
 Inference engines (``BallDetector(engine=...)``): ``torch`` runs the module; ``onnxruntime``
-runs its ONNX graph (:func:`onnx_graph`, the flip test inside), built once from the network on
-the first call, on ``threads`` cores: the deployment runtime's choice, about 1.6x faster a
-frame on a 2-core CPU (``dexdribbler bench deploy``, docs/deployment.md). Both give the same
-head outputs to 1e-4 (``tests/perception/test_detector.py``).
+runs its ONNX graph (:func:`onnx_graph`, the flip test inside), built from the network when
+the detector is made, on ``threads`` cores: the deployment runtime's choice, 1.5x faster than
+torch for one frame and 1.3x for both cameras' frames in one call on a 2-core CPU (``dexdribbler
+bench deploy``, docs/deployment.md). Both give the same head outputs to 1e-4
+(``tests/perception/test_detector.py``).
 """
 
 from __future__ import annotations
@@ -235,14 +236,21 @@ class BallDetector:
             raise ValueError(f"detector threads must be >= 1, got {threads}")
         self.net = net.eval()
         self.flip_test = flip_test
+        """Test-time flip (:func:`infer`); the onnxruntime engine's graph holds the value given here."""
         self.engine: Engine = engine
         """What runs the network: ``torch`` or ``onnxruntime`` (module docstring)."""
-        self.threads = threads
-        """The onnxruntime engine's intra-op threads (torch's are the process's)."""
+        self.width, self.height = image_size
         self._session = None
+        if engine == "onnxruntime":  # built now, not in the first frame's control period
+            import onnxruntime as ort
+
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = threads
+            with torch.no_grad():
+                graph = onnx_graph(net, self.height, self.width, flip_test)
+            self._session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
         self.validation = validation or {}
         """The checkpoint's validation metrics (AP, box-corner error in px of its images)."""
-        self.width, self.height = image_size
         self.min_score = min_score
 
     @staticmethod
@@ -262,16 +270,9 @@ class BallDetector:
     def head(self, images: np.ndarray) -> torch.Tensor:
         """(B, H, W, 3) uint8 frames -> head outputs (B, 5, H / 8, W / 8) by ``engine``."""
         x = to_input(images)
-        if self.engine == "torch":
-            return infer(self.net, x, self.flip_test)
         if self._session is None:
-            import onnxruntime as ort
-
-            options = ort.SessionOptions()
-            options.intra_op_num_threads = options.inter_op_num_threads = self.threads
-            graph = onnx_graph(self.net, self.height, self.width, self.flip_test)
-            self._session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
-        return torch.from_numpy(self._session.run(None, {"image": x.numpy()})[0])
+            return infer(self.net, x, self.flip_test)
+        return torch.from_numpy(self._session.run(None, {"image": x.contiguous().numpy()})[0])
 
     @torch.inference_mode()
     def detect(self, images: np.ndarray) -> list[tuple[np.ndarray, float] | None]:
