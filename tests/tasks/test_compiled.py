@@ -13,6 +13,7 @@ def test_compiled_env_steps_like_the_eager_one(robot: str) -> None:
     """The same seed and actions: the same episode ends and, up to float rounding, the same
     observations, rewards and metrics (kick-offs, DR resets and camera frames included). The
     NAO: a robot whose actuated joints are not contiguous in ``qpos`` (a passive joint between)."""
+    torch._dynamo.reset()  # Dynamo's recompile limit counts every env compiled before in this process
     n = 32
     cfg = DribbleEnvCfg(world=WorldCfg(robot=robot))
     eager = DribbleEnv(cfg, n, seed=3, threads=1)

@@ -13,7 +13,9 @@ first observation, at construction, is such a call).
 Compiled kernels run on one thread (``cpp.threads``): the cores belong to the physics threads
 while the env steps (``utils/threads.py``). Where compiling fails (no C++ compiler, an
 unsupported platform), the function warns once and stays eager; an error raised after a
-successful compile is a real error and propagates.
+successful compile is a real error and propagates. Each env compiles its own copy (Dynamo guards
+on the instance); past Dynamo's recompile limit (8) in one process, later envs warn and run eagerly
+(a test suite meets this, a training run does not).
 """
 
 from __future__ import annotations
