@@ -260,7 +260,7 @@ def resolve_onnx(source: str, out_dir: Path) -> Path:
 
 def load_detector(path: str) -> BallDetector:
     """``--detector``: its ONNX graph on onnxruntime, as the policy runs (1.5x torch's speed a
-    frame on 2 cores, docs/deployment.md), built before the robot moves."""
+    frame on one thread, docs/deployment.md), built before the robot moves."""
     try:
         return BallDetector.load(path, engine="onnxruntime")
     except (ValueError, FileNotFoundError) as exc:

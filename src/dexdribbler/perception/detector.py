@@ -18,7 +18,7 @@ Decoding (``decode``): 3x3 max-pool peak picking, the top ``k`` peaks as scored 
 Inference engines (``BallDetector(engine=...)``): ``torch`` runs the module; ``onnxruntime``
 runs its ONNX graph (:func:`onnx_graph`, the flip test inside), built from the network when
 the detector is made, on ``threads`` cores: the deployment runtime's choice, 1.5x faster than
-torch for one frame and 1.3x for both cameras' frames in one call on a 2-core CPU (``dexdribbler
+torch for one frame and 1.3x for both cameras' frames in one call on one thread of a 2-core CPU (``dexdribbler
 bench deploy``, docs/deployment.md). Both give the same head outputs to 1e-4
 (``tests/perception/test_detector.py``).
 """
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import io
 import math
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 import torch
@@ -158,7 +158,7 @@ def onnx_graph(net: BallNet, height: int, width: int, flip: bool = FLIP_TEST) ->
 
 
 Engine = Literal["torch", "onnxruntime"]
-ENGINES = ("torch", "onnxruntime")
+ENGINES: tuple[str, ...] = get_args(Engine)
 
 
 def decode(output: torch.Tensor, k: int = 5) -> list[list[tuple[np.ndarray, float]]]:
@@ -224,7 +224,9 @@ def to_input(images: np.ndarray) -> torch.Tensor:
 
 
 class BallDetector:
-    """A trained :class:`BallNet` for inference: RGB frames in, scored boxes out."""
+    """A trained :class:`BallNet` for inference: RGB frames in, scored boxes out; ``engine`` runs
+    the network (module docstring), ``threads`` are the onnxruntime engine's intra-op threads (the
+    torch engine uses the process's, ``torch.set_num_threads``)."""
 
     def __init__(
         self, net: BallNet, image_size: tuple[int, int], min_score: float = 0.3, validation: dict | None = None,
@@ -267,6 +269,7 @@ class BallDetector:
         net.load_state_dict(state["state_dict"])
         return BallDetector(net, tuple(state["image_size"]), min_score, state.get("val"), flip_test, engine, threads)
 
+    @torch.inference_mode()
     def head(self, images: np.ndarray) -> torch.Tensor:
         """(B, H, W, 3) uint8 frames -> head outputs (B, 5, H / 8, W / 8) by ``engine``."""
         x = to_input(images)
