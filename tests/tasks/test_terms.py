@@ -87,6 +87,16 @@ def test_task_reward_terms() -> None:
     D.RewardCfg(scales=D.RewardScales(dribbling_ball_vel_linear=1.0), combination="additive")
 
 
+def test_the_ball_in_front_term_pays_the_spot_ahead_of_the_feet_not_the_ball_under_the_trunk() -> None:
+    ball_b = torch.tensor([[0.32, 0.0, -0.2], [0.15, 0.0, -0.2], [0.32, 0.12, -0.2], [0.0, 0.0, -0.2]])
+    front = R.dribbling_ball_in_front(ball_b, (0.32, 0.0), 0.12)
+    assert front[0] == pytest.approx(1.0) and front[2] == pytest.approx(math.exp(-1.0))
+    assert front[1] < 0.2 and front[3] < 1e-3  # under the front of the trunk, under its middle
+    shoulder_b = torch.tensor([0.1881, -0.04675, 0.0])
+    released = R.dribbling_robot_ball_pos(ball_b, shoulder_b)
+    assert released[1] > released[0]  # the released term pays the ball under the trunk more than in front
+
+
 def test_gait_and_penalty_terms() -> None:
     desired = torch.tensor([[1.0, 0.0, 1.0, 0.0]])
     forces = torch.tensor([[50.0, 0.0, 50.0, 0.0]])

@@ -111,6 +111,11 @@ REWARD_TERMS = (
     ),
     reward_term(
         0.0,
+        R.dribbling_ball_in_front,
+        lambda c: R.dribbling_ball_in_front(c.s.ball_pos_b, _rc(c).front_spot_b_m, _rc(c).front_spot_sigma_m),
+    ),
+    reward_term(
+        0.0,
         R.dribbling_ball_vel_linear,
         lambda c: R.dribbling_ball_vel_linear(c.env.command_w, c.s.ball_vel_w, _rc(c).linear_min_speed_mps),
     ),
@@ -134,6 +139,9 @@ class RewardCfg:
         ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
         body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
         linear_min_speed_mps: v0 of dribbling_ball_vel_linear (1 - |c - v_ball| / max(|c|, v0)).
+        front_spot_b_m: (x, y) of dribbling_ball_in_front's spot, body frame (m; the Go1's: the
+            ball touching the front feet's line, 0.19 m ahead of the base, from in front).
+        front_spot_sigma_m: width of dribbling_ball_in_front (m).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
             ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
@@ -148,13 +156,22 @@ class RewardCfg:
     ball_vel_sigma: float = 0.25
     body_vel_sigma: float = 0.25
     linear_min_speed_mps: float = 0.3
+    front_spot_b_m: tuple[float, float] = (0.32, 0.0)
+    front_spot_sigma_m: float = 0.12
     negative_sigma: float = 0.02
     combination: Literal["multiplicative", "additive"] = "multiplicative"
     collision_threshold_n: float = 0.1
     soft_joint_limit: float = 0.9
 
     def __post_init__(self) -> None:
-        positive = ("contact_force_sigma", "contact_vel_sigma", "ball_vel_sigma", "body_vel_sigma", "negative_sigma")
+        positive = (
+            "contact_force_sigma",
+            "contact_vel_sigma",
+            "ball_vel_sigma",
+            "body_vel_sigma",
+            "negative_sigma",
+            "front_spot_sigma_m",
+        )
         for name in (*positive, "linear_min_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"--env.rewards.{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")

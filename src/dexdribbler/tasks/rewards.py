@@ -44,6 +44,14 @@ def dribbling_robot_ball_pos(ball_pos_b: torch.Tensor, shoulder_pos_b: torch.Ten
     return torch.exp(-4.0 * (ball_pos_b - shoulder_pos_b).square().sum(dim=-1))
 
 
+def dribbling_ball_in_front(ball_pos_b: torch.Tensor, spot_b: tuple[float, float], sigma_m: float) -> torch.Tensor:
+    """exp(-|p_ball,xy - p_spot|^2 / sigma^2), body frame: the ball at a spot ahead of the front
+    feet (ours: ``dribbling_robot_ball_pos`` pays the ball under the front of the trunk about as
+    much as ahead of it, and a walker walks over the ball, docs/experiments/2026-12-21-*)."""
+    spot = torch.tensor(spot_b, dtype=ball_pos_b.dtype, device=ball_pos_b.device)
+    return torch.exp(-(ball_pos_b[:, :2] - spot).square().sum(dim=-1) / sigma_m**2)
+
+
 def dribbling_ball_vel(command_w: torch.Tensor, ball_vel_w: torch.Tensor, sigma: float) -> torch.Tensor:
     """exp(-|c - v_ball|^2 / (2 sigma)), world frame: the task reward."""
     return torch.exp(-(command_w - ball_vel_w[:, :2]).square().sum(dim=-1) / (2.0 * sigma))
