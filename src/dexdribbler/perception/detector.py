@@ -18,8 +18,8 @@ Decoding (``decode``): 3x3 max-pool peak picking, the top ``k`` peaks as scored 
 Inference engines (``BallDetector(engine=...)``): ``torch`` runs the module; ``onnxruntime``
 runs its ONNX graph (:func:`onnx_graph`, the flip test inside), built from the network when
 the detector is made, on ``threads`` cores: the deployment runtime's choice, 1.5x faster than
-torch for one frame and 1.3x for both cameras' frames in one call on one thread of a 2-core CPU (``dexdribbler
-bench deploy``, docs/deployment.md). Both give the same head outputs to 1e-4
+torch for one frame and 1.3x for both cameras' frames in one call, on one thread of a 2-core
+CPU (``dexdribbler bench deploy``, docs/deployment.md). Both give the same head outputs to 1e-4
 (``tests/perception/test_detector.py``).
 """
 

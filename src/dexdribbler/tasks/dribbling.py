@@ -140,7 +140,7 @@ class RewardCfg:
         body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
         linear_min_speed_mps: v0 of dribbling_ball_vel_linear (1 - |c - v_ball| / max(|c|, v0)).
         front_spot_b_m: (x, y) of dribbling_ball_in_front's spot, body frame (m; the Go1's: the
-            ball touching the front feet's line, 0.19 m ahead of the base, from in front).
+            ball, radius 0.09 m, touching the front feet, 0.19 m ahead of the base, from in front).
         front_spot_sigma_m: width of dribbling_ball_in_front (m).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or

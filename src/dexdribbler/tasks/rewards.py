@@ -48,8 +48,8 @@ def dribbling_ball_in_front(ball_pos_b: torch.Tensor, spot_b: tuple[float, float
     """exp(-|p_ball,xy - p_spot|^2 / sigma^2), body frame: the ball at a spot ahead of the front
     feet (ours: ``dribbling_robot_ball_pos`` pays the ball under the front of the trunk about as
     much as ahead of it, and a walker walks over the ball, docs/experiments/2026-12-21-*)."""
-    spot = torch.tensor(spot_b, dtype=ball_pos_b.dtype, device=ball_pos_b.device)
-    return torch.exp(-(ball_pos_b[:, :2] - spot).square().sum(dim=-1) / sigma_m**2)
+    dx, dy = ball_pos_b[:, 0] - spot_b[0], ball_pos_b[:, 1] - spot_b[1]  # no tensor built per step
+    return torch.exp(-(dx.square() + dy.square()) / sigma_m**2)
 
 
 def dribbling_ball_vel(command_w: torch.Tensor, ball_vel_w: torch.Tensor, sigma: float) -> torch.Tensor:
