@@ -103,6 +103,27 @@ def test_motor_parameters_resample_on_their_interval() -> None:
     np.testing.assert_allclose(after, 20.0 * world.randomizer.params.motor_stiffness_scale[0])
 
 
+def test_commanded_gains_keep_their_motor_scales_and_survive_a_resample() -> None:
+    """A controller's gains (a deploy runtime's damping stop: kp 0) reach the actuators times each
+    env's motor scales, and a motor resample or a reset keeps them (it used to write the nominal ones)."""
+    cfg = DomainRandCfg(motor_resample_interval_steps=5, ball_teleport_interval_s=0, ball_perturb_interval_s=0)
+    world = World(WorldCfg(randomization=cfg), 2, seed=0, threads=1)
+    kp, kd = np.zeros(12), np.full(12, 1.5)
+    world.set_pd_gains(np.array([1]), kp, kd)
+    for _ in range(6):  # past the resample
+        world.step(stand(world))
+    p = world.randomizer.params
+    np.testing.assert_array_equal(world.backend.get_model_field("actuator_gainprm", 1)[:, 0], 0.0)
+    np.testing.assert_allclose(
+        world.backend.get_model_field("actuator_biasprm", 1)[:, 2], -1.5 * p.motor_damping_scale[1]
+    )
+    np.testing.assert_allclose(
+        world.backend.get_model_field("actuator_gainprm", 0)[:, 0], 20.0 * p.motor_stiffness_scale[0]
+    )
+    world.reset(np.array([1]))
+    np.testing.assert_array_equal(world.backend.get_model_field("actuator_gainprm", 1)[:, 0], 0.0)
+
+
 def test_disabled_randomisation_gives_nominal_values() -> None:
     world = quiet_world(2)
     p = world.randomizer.params

@@ -25,6 +25,7 @@ from dexdribbler.perception.dataset import CAMERAS
 from dexdribbler.perception.detector import BallDetector
 from dexdribbler.perception.observer import Detection, MountedCamera
 from dexdribbler.sim.randomization import DomainRandCfg
+from dexdribbler.sim.state import Kinematics
 from dexdribbler.sim.world import World, WorldCfg
 
 
@@ -130,13 +131,20 @@ class SimRobot:
         self.next_frame_s = np.zeros(len(CAMERAS))
         self._gains = (self.world.robot.kp_nm_per_rad, self.world.robot.kd_nms_per_rad)
         self.world.place_ball_ahead(np.zeros(1, dtype=np.int64), ball_ahead_m)
+        self._snapshot: Kinematics | None = None
+        """The world's kinematics since the last step (state, frames and truth read it once a step)."""
+
+    def _kinematics(self) -> Kinematics:
+        if self._snapshot is None:
+            self._snapshot = self.world.kinematics(dtype=torch.float64)
+        return self._snapshot
 
     @property
     def time_s(self) -> float:
         return float(self.world.sim_time_s[0])
 
     def read_state(self) -> RobotState:
-        s = self.world.kinematics(dtype=torch.float64)
+        s = self._kinematics()
         return RobotState(
             time_s=self.time_s, joint_pos_rad=s.joint_pos[0].numpy(), joint_vel_radps=s.joint_vel[0].numpy(),
             quat_wxyz=s.base_quat_w[0].numpy(), gyro_radps=s.base_ang_vel_b[0].numpy(),
@@ -148,14 +156,14 @@ class SimRobot:
             self.world.set_pd_gains(np.zeros(1, dtype=np.int64), kp, kd)
             self._gains = (kp.copy(), kd.copy())
         self.world.step(torch.as_tensor(targets_rad, dtype=torch.float64)[None])
+        self._snapshot = None
 
     def ball_truth_b(self) -> np.ndarray:
         """The ball's true position in the body frame (for logs and tests; not an input)."""
-        s = self.world.kinematics(env_ids=np.zeros(1, dtype=np.int64), dtype=torch.float64)
-        return s.ball_pos_b[0].numpy()
+        return self._kinematics().ball_pos_b[0].numpy()
 
     def truth_w(self) -> np.ndarray:
-        s = self.world.kinematics(env_ids=np.zeros(1, dtype=np.int64), dtype=torch.float64)
+        s = self._kinematics()
         return torch.cat([s.base_pos_w[0], s.ball_pos_w[0]]).numpy()
 
     def frames(self) -> list[CameraFrame]:

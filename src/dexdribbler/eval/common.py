@@ -147,12 +147,13 @@ def onnx_policy_metadata(path: str, robot: str = "go1") -> dict[str, object]:
     return {**meta, "robot": _own_robot(path, str(meta.get("robot", "go1")), robot)}
 
 
-def onnx_policy(path: str, env: DribbleEnv) -> Policy:
+def onnx_policy(path: str, env: DribbleEnv, meta: dict[str, object] | None = None) -> Policy:
     """An exported policy run by onnxruntime on the observation history of ``env`` (either
-    task), which must have the observation layout and history length the file was exported for."""
+    task), which must have the observation layout and history length the file was exported for
+    (``meta``: its :func:`onnx_policy_metadata` where the caller has read it)."""
     import onnxruntime as ort
 
-    meta = onnx_policy_metadata(path)
+    meta = onnx_policy_metadata(path) if meta is None else meta
     expected = [[n, sl.start, sl.stop] for n, sl in env.observation_layout()["policy_step"]]
     if meta["observation_step_layout"] != expected or meta["history_length"] != env.cfg.observations.history_length:
         raise ValueError(f"ONNX policy {path!r} was exported for another observation layout than this env")

@@ -120,7 +120,7 @@ def _track_policy(
         meta = onnx_policy_metadata(source, robot)
         if meta["method"] != "locomotion":
             raise ValueError(f"{source!r} is a dribbling policy ({meta['method']}): evaluate it with `eval ate`")
-        return str(meta["robot"]), lambda env: onnx_policy(source, env)
+        return str(meta["robot"]), lambda env: onnx_policy(source, env, meta)
     if state is None:
         return robot, lambda env: scripted_policy(source, env, seed=seed)
     return trained_robot(source, robot, state), lambda env: load_policy(source, env, state=state)

@@ -205,6 +205,14 @@ class DomainRandomizer:
         }
         self.params = DRParams(**{k: np.full((num_envs, w), self._nominal[k]) for k, w in widths.items()})
         self._plans: dict[tuple[tuple[str, ...] | None, float], _SamplePlan] = {}
+        joints = (num_envs, widths["motor_stiffness_scale"])
+        self.commanded_gains = tuple(
+            np.broadcast_to(np.asarray(g, dtype=np.float64), joints).copy()
+            for g in (robot.kp_nm_per_rad, robot.kd_nms_per_rad)
+        )
+        """(kp, kd), each (N, joints): what the controller asks of each env's actuators (the robot's
+        nominal gains unless a deploy runtime commands others, :meth:`command_gains`); the actuators
+        get them times the env's motor scales, at every reset and motor resample."""
         self.privileged_f32 = self.params.privileged(cfg, self.drag_range).astype(np.float32)
         """(N, 51) :meth:`DRParams.privileged` in float32, kept current by :meth:`mark_changed` (the
         privileged state and estimator targets read it; on the CPU without a copy)."""
@@ -310,9 +318,9 @@ class DomainRandomizer:
         return plan
 
     def _motor_updates(self, env_ids: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
-        p = self.params
-        kp = np.asarray(self.robot.kp_nm_per_rad) * p.motor_stiffness_scale[env_ids]
-        kd = np.asarray(self.robot.kd_nms_per_rad) * p.motor_damping_scale[env_ids]
+        p, (kp_cmd, kd_cmd) = self.params, self.commanded_gains
+        kp = kp_cmd[env_ids] * p.motor_stiffness_scale[env_ids]
+        kd = kd_cmd[env_ids] * p.motor_damping_scale[env_ids]
         return [
             ("actuator_gainprm", (slice(None), 0), kp),
             ("actuator_biasprm", (slice(None), 1), -kp),
@@ -359,3 +367,10 @@ class DomainRandomizer:
     def apply_motors(self, backend: Backend, env_ids: np.ndarray) -> None:
         """Write only kp and kd (interval resampling)."""
         backend.set_model_fields(torch.as_tensor(env_ids), self._motor_updates(env_ids))
+
+    def command_gains(self, backend: Backend, env_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        """Set :attr:`commanded_gains` of ``env_ids`` (each (joints,) or (len(env_ids), joints)) and
+        write them with the envs' motor scales: a damping stop (kp 0) stays one across a resample."""
+        for commanded, gain in zip(self.commanded_gains, (kp, kd), strict=True):
+            commanded[env_ids] = gain
+        self.apply_motors(backend, env_ids)

@@ -217,15 +217,10 @@ class World:
         self.randomizer.mark_changed(ids)
 
     def set_pd_gains(self, env_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
-        """PD gains (joints,) or (len(env_ids), joints) of the position actuators of ``env_ids``."""
-        ids = torch.as_tensor(np.asarray(env_ids, dtype=np.int64))
-        n, joints = len(ids), self.robot.num_joints
-        kp, kd = (np.broadcast_to(np.asarray(g, dtype=np.float64), (n, joints)).copy() for g in (kp, kd))
-        self.backend.set_model_fields(ids, [
-            ("actuator_gainprm", (slice(None), 0), kp),
-            ("actuator_biasprm", (slice(None), 1), -kp),
-            ("actuator_biasprm", (slice(None), 2), -kd),
-        ])  # fmt: skip
+        """PD gains (joints,) or (len(env_ids), joints) that a controller commands of ``env_ids``:
+        their actuators get them times the envs' DR motor scales, now and at every reset and motor
+        resample (``DomainRandomizer.command_gains``; without DR the scales are 1)."""
+        self.randomizer.command_gains(self.backend, np.asarray(env_ids, dtype=np.int64), kp, kd)
 
     def copy_state_to(self, data: mujoco.MjData, env_id: int) -> None:
         """Env ``env_id``'s positions and velocities into ``data`` (a viewer's or a renderer's),
