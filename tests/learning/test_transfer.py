@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -9,7 +10,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from dexdribbler.learning.anchor import anchor_weight
 from dexdribbler.learning.checkpoint import load_checkpoint
+from dexdribbler.learning.config import PPOCfg
 from dexdribbler.learning.runner import Trainer
 from dexdribbler.learning.transfer import column_map
 from tests.learning.helpers import SMALL_MODEL, tiny_cfg
@@ -114,3 +117,51 @@ def test_auto_takes_the_actor_input_of_the_source_and_history_from_scratch(tmp_p
 def test_a_warm_start_across_actor_inputs_is_refused_with_both_names(tmp_path: Path, locomotion_run: Path) -> None:
     with pytest.raises(ValueError, match=r"actor-input current: the source's actor reads --model\.actor-input history"):
         Trainer(tiny_cfg(tmp_path, init=str(locomotion_run), model=CURRENT_MODEL), quiet=True)
+
+
+def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_resume(
+    tmp_path: Path, locomotion_run: Path
+) -> None:
+    fast = PPOCfg(num_steps_per_env=8, num_learning_epochs=4, num_mini_batches=2, learning_rate=3e-2, schedule="fixed")
+
+    def run(name: str, coef: float, iterations: int = 4, **kw: object) -> Trainer:
+        cfg = tiny_cfg(
+            tmp_path, init=str(locomotion_run), iterations=iterations, critic_warmup_iterations=1, anchor_coef=coef,
+            run_name=name, ppo=fast, **kw,
+        )  # fmt: skip
+        trainer = Trainer(cfg, quiet=True)
+        trainer.learn()
+        return trainer
+
+    fresh = Trainer(tiny_cfg(tmp_path, init=str(locomotion_run), anchor_coef=1.0, run_name="fresh"), quiet=True)
+    with torch.inference_mode():  # the anchor is the actor as transferred
+        obs = fresh.env.get_observations()
+        assert torch.equal(fresh.alg.anchor(obs), fresh.alg.actor.eval()(obs))
+    fresh.close()
+    free, held = run("free", 0.0), run("held", 50.0)
+    assert free.alg.anchor is None and held.alg.anchor is not None
+    source = held.alg.anchor  # the transferred actor, frozen: the same for both runs (same seed and source)
+    obs = held.env.get_observations()
+    with torch.inference_mode():
+        start = source(obs)
+        drift = {
+            name: (t.alg.actor.eval()(obs) - start).abs().mean().item() for name, t in (("free", free), ("held", held))
+        }
+    assert drift["free"] > 1e-3, drift  # without the anchor these updates move the policy
+    assert drift["held"] < 0.5 * drift["free"], drift
+    assert all(param.grad is None for param in source.parameters())
+    assert all(row["anchor_kl"] >= 0 for row in held.rows)  # (the source has a critic: no warm-up)
+    assert all(math.isnan(row["anchor_kl"]) for row in free.rows)
+    # the schedule: constant, or falling to 0 over anchor_iterations policy updates
+    assert anchor_weight(replace(held.cfg, anchor_iterations=4), -1) == 0.0
+    assert anchor_weight(replace(held.cfg, anchor_iterations=4), 1) == pytest.approx(37.5)
+    assert anchor_weight(replace(held.cfg, anchor_iterations=4), 9) == 0.0
+    assert anchor_weight(held.cfg, 9) == 50.0
+    # a resume keeps the run's own anchor; a run without one refuses --anchor-coef
+    back = Trainer(replace(held.cfg, resume=str(held.run_dir / "last.pt"), iterations=5), quiet=True)
+    for a, b in zip(back.alg.anchor.state_dict().values(), source.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match=r"--anchor-coef 50.0: checkpoint .* was trained without an anchor"):
+        Trainer(replace(free.cfg, resume=str(free.run_dir / "last.pt"), iterations=5, anchor_coef=50.0), quiet=True)
+    for t in (free, held, back):
+        t.close()

@@ -218,6 +218,11 @@ class TrainCfg:
         new_input_lr_factor: with ``init``, the actor's first-layer weights of the inputs the
             source did not have (the ball terms, the new estimator targets; they start at zero)
             move this many times as far per update as the rest (``EstimatorPPO``).
+        anchor_coef: with ``init``, add beta KL(pi_init || pi) to every policy update, pi_init
+            the actor as transferred (frozen; ``EstimatorPPO.anchor``): fine-tuning that stays
+            near the source policy where the reward does not pay for leaving it; 0: off.
+        anchor_iterations: beta falls linearly from ``anchor_coef`` to 0 over this many policy
+            updates after the critic warm-up; 0: constant.
         overwrite: empty a run folder that already holds a run before training into it (without
             it, or ``--resume``, such a folder is refused).
         log_dir: runs are written to ``log_dir/run_name``.
@@ -258,6 +263,8 @@ class TrainCfg:
     init: str | None = "auto"
     critic_warmup_iterations: int = 20
     new_input_lr_factor: float = 1.0
+    anchor_coef: float = 0.0
+    anchor_iterations: int = 0
     overwrite: bool = False
     log_dir: str = "runs"
     run_name: str | None = None
@@ -285,6 +292,10 @@ class TrainCfg:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
         if not self.new_input_lr_factor > 0:
             raise ValueError(f"--new-input-lr-factor must be > 0, got {self.new_input_lr_factor}")
+        if self.anchor_coef < 0:
+            raise ValueError(f"--anchor-coef must be >= 0, got {self.anchor_coef}")
+        if self.anchor_iterations < 0:
+            raise ValueError(f"--anchor-iterations must be >= 0, got {self.anchor_iterations}")
         if self.critic_warmup_iterations < 0:
             raise ValueError(f"--critic-warmup-iterations must be >= 0, got {self.critic_warmup_iterations}")
         if self.command_curriculum_iterations < 0:

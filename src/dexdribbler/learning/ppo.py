@@ -54,6 +54,12 @@ class EstimatorPPO(PPO):
         self.new_input_lr_factor = 1.0
         """Those columns move this many times as far as Adam's step per update (a larger
         learning rate for the new inputs only; ``TrainCfg.new_input_lr_factor``)."""
+        self.anchor: EstimatorActor | None = None
+        """A frozen copy of the actor as the warm start made it (``TrainCfg.anchor_coef``), or None."""
+        self.anchor_coef = 0.0
+        """Weight beta of the anchor term beta KL(pi_init(.|o) || pi(.|o)) on each mini-batch's
+        recorded samples (kickstarting-style regularisation towards the source policy; the runner
+        sets it every iteration, 0 during a critic warm-up)."""
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -140,6 +146,13 @@ class EstimatorPPO(PPO):
                 - self.entropy_coef * entropy.mean()
                 + self.estimator_loss_coef * estimator_loss
             )
+            if self.anchor is not None and self.anchor_coef > 0 and not self.actor_frozen:
+                with torch.no_grad():
+                    self.anchor(batch.observations[:n], stochastic_output=True)
+                    anchor_params = tuple(p.detach() for p in self.anchor.output_distribution_params)
+                anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
+                loss = loss + self.anchor_coef * anchor_kl
+                sums["anchor_kl"] += anchor_kl.item()
             if self.symmetry and self.symmetry.use_mirror_loss:
                 mirror_loss = self.symmetry.compute_loss(self.actor, batch, n)
                 loss = loss + self.symmetry.mirror_loss_coeff * mirror_loss

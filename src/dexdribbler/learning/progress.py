@@ -18,8 +18,8 @@ CURVE_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "mean_episode_reward", "mean_episode_length_s",
     "ball_vel_tracking_reward", "tracking_all_steps", "tracking_resting_ball", "ball_vel_error_mps",
     "command_speed_mps", "guidance_vel_error_mps", "shaping_factor", "lin_vel_error_mps", "yaw_rate_error_radps",
-    "fall_rate", "value", "surrogate", "entropy", "estimator", "kl", "learning_rate", "action_std", "dr_scale",
-    "command_scale", "collect_s", "update_s", "env_s", "inference_s",
+    "fall_rate", "value", "surrogate", "entropy", "estimator", "kl", "anchor_kl", "learning_rate", "action_std",
+    "dr_scale", "command_scale", "collect_s", "update_s", "env_s", "inference_s",
 )  # fmt: skip
 
 
@@ -104,6 +104,7 @@ class IterationStats:
             "update_s": update_s,
             "env_s": self.env_s,
             "inference_s": self.inference_s,
+            "anchor_kl": nan,  # KL(pi_init || pi) of a run with an anchor (learning/anchor.py)
             **{k: v for k, v in losses.items() if "/" not in k},
         }
         return row

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from dexdribbler.learning.anchor import anchor_weight, frozen_copy
 from dexdribbler.learning.build import apply_curricula, build_algorithm, make_env, resolve_actor_input
 from dexdribbler.learning.checkpoint import (
     TRAIN_CFG_SCHEMA,
@@ -111,6 +112,8 @@ class Trainer:
         if cfg.init_source and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init_source)
             self.critic_warmup = 0 if report["critic"] else cfg.critic_warmup_iterations
+            if cfg.anchor_coef > 0:
+                self.alg.anchor = frozen_copy(self.alg.actor)
             if not self.quiet:
                 print(f"networks from {cfg.init_source}: {report}", flush=True)
         if cfg.resume:
@@ -148,6 +151,7 @@ class Trainer:
             "episode_stats": self.stats.state_dict(),
             "critic_warmup": self.critic_warmup,
             "new_input_columns": None if self.alg.new_input_columns is None else self.alg.new_input_columns.tolist(),
+            "anchor": None if self.alg.anchor is None else self.alg.anchor.state_dict(),
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy_global": np.random.get_state(),
@@ -181,6 +185,12 @@ class Trainer:
         self.alg.previous_update_frozen = 0 < self.iteration <= self.critic_warmup
         if state.get("new_input_columns") is not None:
             self.alg.new_input_columns = torch.tensor(state["new_input_columns"], dtype=torch.long)
+        if state.get("anchor") is not None:  # the run's own source policy, as it was transferred
+            self.alg.anchor = frozen_copy(self.alg.actor)
+            self.alg.anchor.load_state_dict(state["anchor"])
+        elif self.cfg.anchor_coef > 0:
+            raise ValueError(f"--anchor-coef {self.cfg.anchor_coef}: checkpoint {path!r} was trained without an "
+                             "anchor (its source policy is not in it); resume without --anchor-coef")  # fmt: skip
         rng = state["rng"]
         torch.set_rng_state(rng["torch"])
         np.random.set_state(rng["numpy_global"])
@@ -238,6 +248,7 @@ class Trainer:
             apply_curricula(self.env, cfg, self.iteration)
             stats.begin()
             self.alg.actor_frozen = self.iteration < self.critic_warmup
+            self.alg.anchor_coef = anchor_weight(cfg, self.iteration - self.critic_warmup)
             obs = self.collect(obs, stats)
             t1 = time.perf_counter()
             losses = self.alg.update()
