@@ -137,10 +137,13 @@ def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_res
     with torch.inference_mode():  # the anchor is the actor as transferred
         obs = fresh.env.get_observations()
         assert torch.equal(fresh.alg.anchor(obs), fresh.alg.actor.eval()(obs))
+    transferred = {k: v.clone() for k, v in fresh.alg.anchor.state_dict().items()}
     fresh.close()
     free, held = run("free", 0.0), run("held", 50.0)
     assert free.alg.anchor is None and held.alg.anchor is not None
     source = held.alg.anchor  # the transferred actor, frozen: the same for both runs (same seed and source)
+    for name, value in source.state_dict().items():  # training left it as transferred
+        assert torch.equal(value, transferred[name]), name
     obs = held.env.get_observations()
     with torch.inference_mode():
         start = source(obs)
@@ -150,7 +153,7 @@ def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_res
     assert drift["free"] > 1e-3, drift  # without the anchor these updates move the policy
     assert drift["held"] < 0.5 * drift["free"], drift
     assert all(param.grad is None for param in source.parameters())
-    assert all(row["anchor_kl"] >= 0 for row in held.rows)  # (the source has a critic: no warm-up)
+    assert all(row["anchor_kl"] > 0 for row in held.rows)  # (the source has a critic: no warm-up)
     assert all(math.isnan(row["anchor_kl"]) for row in free.rows)
     # the schedule: constant, or falling to 0 over anchor_iterations policy updates
     assert anchor_weight(replace(held.cfg, anchor_iterations=4), -1) == 0.0
@@ -161,7 +164,33 @@ def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_res
     back = Trainer(replace(held.cfg, resume=str(held.run_dir / "last.pt"), iterations=5), quiet=True)
     for a, b in zip(back.alg.anchor.state_dict().values(), source.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+    with pytest.raises(ValueError, match=r"--anchor-coef 1.0 anchors to the warm start's source: give --init P"):
+        tiny_cfg(tmp_path, anchor_coef=1.0)
     with pytest.raises(ValueError, match=r"--anchor-coef 50.0: checkpoint .* was trained without an anchor"):
         Trainer(replace(free.cfg, resume=str(free.run_dir / "last.pt"), iterations=5, anchor_coef=50.0), quiet=True)
     for t in (free, held, back):
         t.close()
+
+
+def test_the_new_columns_normalisers_learn_the_new_tasks_statistics(tmp_path: Path, locomotion_run: Path) -> None:
+    """The source's count (every sample it trained on) would freeze the new columns at mean 0,
+    variance 1; they take this run's statistics instead, the shared ones go on from P's."""
+    trainer = Trainer(tiny_cfg(tmp_path, init=str(locomotion_run), iterations=2), quiet=True)
+    actor, layout = trainer.alg.actor, trainer.env.observation_layout()
+    targets = dict(layout["estimator"])
+    mass = targets["dr/ball_mass_kg"].start
+    ball_x = (
+        dict(layout["policy_step"])["ball_pos_b"].start + (actor.obs_dim // actor.step_obs_dim - 1) * actor.step_obs_dim
+    )
+    shared = dict(layout["policy_step"])["projected_gravity_b"].start + 2  # g_z of the first step
+    before = actor.obs_normalizer._mean[0, shared].item()
+    assert actor.target_normalizer._mean[0, mass] == 0.0 and actor.obs_normalizer._std[0, ball_x] == 1.0
+    trainer.learn()
+    drawn = trainer.env.get_observations()["estimator"][:, mass]  # this run's ball masses (privileged units)
+    assert abs(actor.target_normalizer._mean[0, mass].item() - drawn.mean().item()) < 0.5 * drawn.std().item() + 1e-3
+    assert 0 < actor.target_normalizer._std[0, mass].item() < 0.9
+    assert actor.obs_normalizer._std[0, ball_x].item() != 1.0
+    fresh = dict((id(normalizer), cols) for normalizer, cols in trainer.alg.fresh_columns)[id(actor.obs_normalizer)]
+    assert ball_x in fresh and shared not in fresh  # the shared ones go on with P's statistics and count
+    assert actor.obs_normalizer._mean[0, shared].item() == pytest.approx(before, abs=0.01)
+    trainer.close()

@@ -110,9 +110,11 @@ def test_commanded_gains_keep_their_motor_scales_and_survive_a_resample() -> Non
     world = World(WorldCfg(randomization=cfg), 2, seed=0, threads=1)
     kp, kd = np.zeros(12), np.full(12, 1.5)
     world.set_pd_gains(np.array([1]), kp, kd)
+    p = world.randomizer.params
+    scale_before = p.motor_damping_scale[1].copy()
     for _ in range(6):  # past the resample
         world.step(stand(world))
-    p = world.randomizer.params
+    assert not np.allclose(p.motor_damping_scale[1], scale_before)  # a resample happened
     np.testing.assert_array_equal(world.backend.get_model_field("actuator_gainprm", 1)[:, 0], 0.0)
     np.testing.assert_allclose(
         world.backend.get_model_field("actuator_biasprm", 1)[:, 2], -1.5 * p.motor_damping_scale[1]

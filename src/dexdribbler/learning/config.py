@@ -296,6 +296,8 @@ class TrainCfg:
             raise ValueError(f"--anchor-coef must be >= 0, got {self.anchor_coef}")
         if self.anchor_iterations < 0:
             raise ValueError(f"--anchor-iterations must be >= 0, got {self.anchor_iterations}")
+        if self.anchor_coef > 0 and self.init_source is None and self.resume is None:
+            raise ValueError(f"--anchor-coef {self.anchor_coef} anchors to the warm start's source: give --init P")
         if self.critic_warmup_iterations < 0:
             raise ValueError(f"--critic-warmup-iterations must be >= 0, got {self.critic_warmup_iterations}")
         if self.command_curriculum_iterations < 0:

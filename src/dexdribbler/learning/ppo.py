@@ -3,9 +3,10 @@ jointly optimized within one gradient descent step").
 
 rsl-rl-lib's PPO, extended: :meth:`EstimatorPPO.update` is rsl-rl's clipped-surrogate /
 clipped-value / entropy update for feed-forward models, plus ``estimator_loss_coef`` times
-the estimator's MSE on normalised targets; the loss of each target group is returned for
-logging. Everything else (storage, GAE, adaptive learning rate, multi-process gradient
-averaging, checkpoint state) is rsl-rl's.
+the estimator's MSE on normalised targets (the loss of each target group is returned for
+logging), plus, with a warm start's anchor, beta KL(pi_init || pi) (``learning/anchor.py``).
+Everything else (storage, GAE, adaptive learning rate, multi-process gradient averaging,
+checkpoint state) is rsl-rl's.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from collections import defaultdict
 
 import torch
 from rsl_rl.algorithms import PPO
+from rsl_rl.modules import EmpiricalNormalization
+from tensordict import TensorDict
 from torch import nn
 
 from dexdribbler.learning.models import EstimatorActor
@@ -60,6 +63,15 @@ class EstimatorPPO(PPO):
         """Weight beta of the anchor term beta KL(pi_init(.|o) || pi(.|o)) on each mini-batch's
         recorded samples (kickstarting-style regularisation towards the source policy; the runner
         sets it every iteration, 0 during a critic warm-up)."""
+        self.fresh_columns: list[tuple[object, list[int]]] = []
+        """(normaliser, columns) of a warm start whose statistics the source did not have (the ball
+        terms, the new estimator targets): for the first ``fresh_updates_left`` updates they are
+        the mean and variance of this run's rollouts so far, with their own count; afterwards the
+        normaliser's running update goes on as for every column. (Each normaliser carries the
+        source's count, tens of millions of samples, so its own update would leave them at mean
+        0, variance 1.) They enter the networks at zero weight, so this changes no output."""
+        self.fresh_updates_left = 0
+        self._fresh_stats: list[EmpiricalNormalization] = []
         self.refresh_old_policy = False
         """Recompute the rollout's log-probabilities and distribution parameters at the start
         of each update, in mini-batches of the update's size. With bf16 autocast the rollout
@@ -98,6 +110,24 @@ class EstimatorPPO(PPO):
             log_prob[rows] = self.actor.get_output_log_prob(actions[rows]).view_as(log_prob[rows])
             for target, value in zip(params, self.actor.output_distribution_params, strict=True):
                 target[rows] = value
+
+    @torch.no_grad()
+    def _estimate_fresh_columns(self, obs: TensorDict) -> None:
+        """See :attr:`fresh_columns`."""
+        if self.fresh_updates_left <= 0:
+            return
+        self.fresh_updates_left -= 1
+        if not self._fresh_stats:
+            self._fresh_stats = [EmpiricalNormalization(len(cols)).to(self.device) for _, cols in self.fresh_columns]
+        for (normalizer, cols), stats in zip(self.fresh_columns, self._fresh_stats, strict=True):
+            if normalizer is self.actor.target_normalizer:
+                values = obs[self.actor.estimator_group]
+            else:
+                model = self.actor if normalizer is self.actor.obs_normalizer else self.critic
+                values = torch.cat([obs[group] for group in model.obs_groups], dim=-1)
+            stats.update(values[:, cols])
+            for name in ("_mean", "_var", "_std"):
+                getattr(normalizer, name)[:, cols] = getattr(stats, name)
 
     def update(self) -> dict[str, float]:
         if self.actor.is_recurrent or self.critic.is_recurrent:
@@ -146,12 +176,13 @@ class EstimatorPPO(PPO):
                 - self.entropy_coef * entropy.mean()
                 + self.estimator_loss_coef * estimator_loss
             )
-            if self.anchor is not None and self.anchor_coef > 0 and not self.actor_frozen:
+            if self.anchor is not None and not self.actor_frozen:  # logged also once beta reached 0
                 with torch.no_grad():
                     self.anchor(batch.observations[:n], stochastic_output=True)
                     anchor_params = tuple(p.detach() for p in self.anchor.output_distribution_params)
                 anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
-                loss = loss + self.anchor_coef * anchor_kl
+                if self.anchor_coef > 0:
+                    loss = loss + self.anchor_coef * anchor_kl
                 sums["anchor_kl"] += anchor_kl.item()
             if self.symmetry and self.symmetry.use_mirror_loss:
                 mirror_loss = self.symmetry.compute_loss(self.actor, batch, n)
@@ -190,6 +221,7 @@ class EstimatorPPO(PPO):
         obs = self.storage.observations.flatten(0, 1)
         self.actor.update_normalization(obs)  # type: ignore[arg-type]
         self.critic.update_normalization(obs)  # type: ignore[arg-type]
+        self._estimate_fresh_columns(obs)
         self.storage.clear()
         means = {k: v / max(updates, 1) for k, v in sums.items()}
         if self.symmetry and not self.symmetry.use_mirror_loss:

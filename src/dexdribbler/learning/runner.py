@@ -112,8 +112,7 @@ class Trainer:
         if cfg.init_source and not cfg.resume:
             report = warm_start(self.alg, self.env, cfg.init_source)
             self.critic_warmup = 0 if report["critic"] else cfg.critic_warmup_iterations
-            if cfg.anchor_coef > 0:
-                self.alg.anchor = frozen_copy(self.alg.actor)
+            self.alg.fresh_updates_left = max(1, self.critic_warmup)  # the new columns' statistics
             if not self.quiet:
                 print(f"networks from {cfg.init_source}: {report}", flush=True)
         if cfg.resume:
@@ -130,6 +129,8 @@ class Trainer:
             self.env.desynchronise_episodes()
         if self.multi_gpu:
             self.alg.broadcast_parameters()
+        if cfg.anchor_coef > 0 and cfg.init_source and not cfg.resume:  # rank 0's transferred actor on every rank
+            self.alg.anchor = frozen_copy(self.alg.actor)
         self.writer = None
         if self.rank == 0:
             from torch.utils.tensorboard import SummaryWriter

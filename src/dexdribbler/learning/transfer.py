@@ -15,8 +15,10 @@ input and output is matched by *name* through the two observation layouts:
   the new targets (DR parameters, ball state, prediction) enter at zero weight;
 - the estimator's output rows of shared targets carry over, new rows keep their fresh
   initialisation; hidden layers, the action layer and the action std are copied as they are;
-- the running normalisers carry their mean and variance for the shared columns (new columns
-  start at mean 0, variance 1).
+- the running normalisers carry their mean, variance and count for the shared columns; the
+  new columns (ball terms, new targets) take the statistics of the new task's first rollouts
+  (``EstimatorPPO.fresh_columns``: with the source's count, tens of millions of samples, the
+  running update would leave them at mean 0, variance 1 for the whole run).
 
 So at step 0 the new actor outputs what P outputs for the same proprioceptive history and
 the body-velocity command (c_x, c_y, yaw rate at its running mean), c the ball's commanded
@@ -73,18 +75,22 @@ def _copy_columns(target: torch.Tensor, source: torch.Tensor, pairs: list[tuple[
         target[..., new] = source[..., old].to(target.device, target.dtype)
 
 
-def _copy_normalizer(new: dict[str, torch.Tensor], old: dict[str, torch.Tensor], prefix: str, pairs) -> None:
+def _copy_normalizer(new: dict[str, torch.Tensor], old: dict[str, torch.Tensor], prefix: str, pairs) -> list[int]:
+    """The shared columns' statistics and the count; returns the other (fresh) columns."""
     for stat in ("_mean", "_var", "_std"):
         _copy_columns(new[prefix + stat], old[prefix + stat], pairs, 0.0 if stat == "_mean" else 1.0)
     new[prefix + "count"] = old[prefix + "count"].clone()
+    carried = {n for n, _ in pairs}
+    return [c for c in range(new[prefix + "_mean"].shape[-1]) if c not in carried]
 
 
 def transfer_actor(
     actor: nn.Module, old_state: dict[str, torch.Tensor], new_layout: dict, old_layout: dict
-) -> list[int]:
+) -> tuple[list[int], dict[str, list[int]]]:
     """Initialise ``actor`` (an ``EstimatorActor``) from another task's actor state (see module
     docstring). Layouts: ``observation_layout()`` of the new env and the one saved with P.
-    Returns the columns of the actor's first layer that start at zero weight (new inputs)."""
+    Returns the columns of the actor's first layer that start at zero weight (new inputs) and
+    the fresh columns of its two normalisers (``obs_normalizer``, ``target_normalizer``)."""
     state = {k: v.clone() for k, v in actor.state_dict().items()}
     steps = actor.obs_dim // actor.step_obs_dim
     old_step = old_state["obs_normalizer._mean"].shape[-1] // steps
@@ -98,8 +104,10 @@ def transfer_actor(
             f"--model.actor-input {actor.actor_input}: the source's actor reads --model.actor-input "
             f"{old_input}; a warm start needs the same"
         )
-    _copy_normalizer(state, old_state, "obs_normalizer.", history)
-    _copy_normalizer(state, old_state, "target_normalizer.", targets)
+    fresh = {
+        "obs_normalizer": _copy_normalizer(state, old_state, "obs_normalizer.", history),
+        "target_normalizer": _copy_normalizer(state, old_state, "target_normalizer.", targets),
+    }
     # actor input: [history, z] or [the newest step, z]
     if old_input == "history":
         obs_pairs, width, old_width = history, actor.obs_dim, old_obs_dim
@@ -124,21 +132,23 @@ def transfer_actor(
         state[key] = old_state[key].clone()
     actor.load_state_dict(state)
     carried = {n for n, _ in latent}
-    return [c for c in range(state["mlp.0.weight"].shape[1]) if c not in carried]
+    return [c for c in range(state["mlp.0.weight"].shape[1]) if c not in carried], fresh
 
 
 def transfer_critic(
     critic: nn.Module, old_state: dict[str, torch.Tensor], new_layout: Layout, old_layout: Layout
-) -> None:
-    """The critic likewise: its first layer by named columns, the rest copied where shapes match."""
+) -> list[int]:
+    """The critic likewise: its first layer by named columns, the rest copied where shapes match;
+    returns the fresh columns of its normaliser."""
     state = {k: v.clone() for k, v in critic.state_dict().items()}
     pairs = column_map(new_layout, old_layout)
-    _copy_normalizer(state, old_state, "obs_normalizer.", pairs)
+    fresh = _copy_normalizer(state, old_state, "obs_normalizer.", pairs)
     _copy_columns(state["mlp.0.weight"], old_state["mlp.0.weight"], pairs, 0.0)
     for key, value in old_state.items():
         if key in state and key != "mlp.0.weight" and "normalizer" not in key and state[key].shape == value.shape:
             state[key] = value.clone()
     critic.load_state_dict(state)
+    return fresh
 
 
 def warm_start(alg: Any, env: Any, source: str) -> dict[str, Any]:
@@ -148,11 +158,13 @@ def warm_start(alg: Any, env: Any, source: str) -> dict[str, Any]:
 
     state = load_checkpoint(source)
     layout = env.observation_layout()
-    new_columns = transfer_actor(alg.actor, state["actor"], layout, state["layout"])
+    new_columns, fresh = transfer_actor(alg.actor, state["actor"], layout, state["layout"])
     alg.new_input_columns = torch.tensor(new_columns, dtype=torch.long)
+    alg.fresh_columns = [(getattr(alg.actor, name), cols) for name, cols in fresh.items() if cols]
     report = {"actor": True, "critic": False, "new_input_columns": len(new_columns)}
     if "critic" in state:
-        transfer_critic(alg.critic, state["critic"], layout["critic"], state["layout"]["critic"])
+        cols = transfer_critic(alg.critic, state["critic"], layout["critic"], state["layout"]["critic"])
+        alg.fresh_columns += [(alg.critic.obs_normalizer, cols)] if cols else []
         report["critic"] = True
     shared = column_map(layout["policy_step"], state["layout"]["policy_step"])
     report["shared_step_slots"] = len(shared)

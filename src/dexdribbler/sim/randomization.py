@@ -365,7 +365,7 @@ class DomainRandomizer:
         backend.set_model_fields(torch.as_tensor(env_ids), self._drag_updates(env_ids))
 
     def apply_motors(self, backend: Backend, env_ids: np.ndarray) -> None:
-        """Write only kp and kd (interval resampling)."""
+        """Write only kp and kd (interval resampling, commanded gains)."""
         backend.set_model_fields(torch.as_tensor(env_ids), self._motor_updates(env_ids))
 
     def command_gains(self, backend: Backend, env_ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
