@@ -41,10 +41,12 @@ def _probe(passes: int, **env: str) -> dict:
 
 @pytest.mark.skipif(not GLIBC, reason="glibc's malloc only")
 def test_freed_large_tensors_are_reused_without_page_faults_unless_opted_out() -> None:
-    kept, system = _probe(10), _probe(10, **{malloc.OPT_OUT: "1"})
+    kept, system = _probe(12), _probe(12, **{malloc.OPT_OUT: "1"})
     assert kept["state"] == "kept" and system["state"] == "system"
     steady_kept, steady_system = kept["faults"][4:], system["faults"][4:]  # after the heap has grown
-    assert min(steady_system) > 5000  # glibc as it comes: fresh pages for tensors above 32 MB at every pass
+    # glibc as it comes: fresh pages for the tensors above its mmap threshold at most passes (a pass
+    # that happens to reuse a block faults 0 times; measured means 13,000-17,000 a pass over 8 passes)
+    assert sum(steady_system) > 5000 * len(steady_system)
     assert sum(steady_kept) < 0.25 * sum(steady_system)  # tuned: the freed blocks are reused (measured 0-0.11)
     assert _probe(0, MALLOC_TRIM_THRESHOLD_="131072")["state"] == "user"  # the user's own glibc settings stand
 
