@@ -92,8 +92,12 @@ def test_the_runtime_drives_the_sim_process_in_real_time_as_it_drives_the_lockst
     assert summary_of(logs["sim"])["ball_rmse_m"] < 0.05  # boxes over the wire, fused
     _, process = read_log(logs["sim"])
     _, lockstep = read_log(logs["sim-lockstep"])
-    # the soft start is the same command sequence: every one applied in its own period, the same motion
-    np.testing.assert_allclose(process["joint_pos_rad"][:25], lockstep["joint_pos_rad"][:25], atol=1e-4)
+    # the soft start is the same command sequence: every command applied in its own period gives the
+    # same motion, up to the first period a late command (a busy host) left to its predecessor
+    in_time = int(summary_of(logs["sim"])["robot_first_held_step"])
+    assert in_time >= 10, in_time
+    rows = min(25, in_time)
+    np.testing.assert_allclose(process["joint_pos_rad"][:rows], lockstep["joint_pos_rad"][:rows], atol=1e-4)
     assert np.diff(process["time_s"]).max() < 0.03  # one state per control period, none lost
 
 

@@ -155,6 +155,9 @@ def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_res
     assert all(param.grad is None for param in source.parameters())
     assert all(row["anchor_kl"] > 0 for row in held.rows)  # (the source has a critic: no warm-up)
     assert all(math.isnan(row["anchor_kl"]) for row in free.rows)
+    decayed = run("decayed", 50.0, anchor_iterations=1)  # beta 0 after the first update: still logged
+    assert all(row["anchor_kl"] > 0 for row in decayed.rows)
+    decayed.close()
     # the schedule: constant, or falling to 0 over anchor_iterations policy updates
     assert anchor_weight(replace(held.cfg, anchor_iterations=4), -1) == 0.0
     assert anchor_weight(replace(held.cfg, anchor_iterations=4), 1) == pytest.approx(37.5)
@@ -194,3 +197,28 @@ def test_the_new_columns_normalisers_learn_the_new_tasks_statistics(tmp_path: Pa
     assert ball_x in fresh and shared not in fresh  # the shared ones go on with P's statistics and count
     assert actor.obs_normalizer._mean[0, shared].item() == pytest.approx(before, abs=0.01)
     trainer.close()
+
+
+def test_an_interrupted_critic_warm_up_goes_on_estimating_the_new_columns(tmp_path: Path, locomotion_run: Path) -> None:
+    """A policy file has no critic: the new columns' statistics gather over the warm-up, and a
+    resume during it goes on from the checkpoint's statistics."""
+    from dexdribbler.learning.policy_file import write_policy_file
+
+    write_policy_file(load_checkpoint(locomotion_run), tmp_path / "policy.pt")
+    cfg = tiny_cfg(tmp_path, init=str(tmp_path / "policy.pt"), critic_warmup_iterations=3, iterations=1)
+    trainer = Trainer(cfg, quiet=True)
+    trainer.learn()
+    left, counts = trainer.alg.fresh_updates_left, [s.count.item() for s in trainer.alg._fresh_stats]
+    assert left == 2 and min(counts) > 0
+    trainer.close()
+    back = Trainer(replace(cfg, resume=str(trainer.run_dir / "last.pt"), iterations=2), quiet=True)
+    assert back.alg.fresh_updates_left == left
+    assert [s.count.item() for s in back.alg._fresh_stats] == counts
+    normalizer, cols = next((n, c) for n, c in back.alg.fresh_columns if n is back.alg.actor.obs_normalizer)
+    before = normalizer._mean[0, cols].clone()  # the ball terms: they change at every step
+    back.learn()
+    assert back.alg.fresh_updates_left == left - 1
+    samples = cfg.num_envs * cfg.ppo.num_steps_per_env
+    assert [s.count.item() for s in back.alg._fresh_stats] == [c + samples for c in counts]
+    assert not torch.equal(normalizer._mean[0, cols], before)
+    back.close()

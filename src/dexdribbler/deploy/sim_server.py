@@ -10,7 +10,9 @@ shared memory (``cameras="images"``; the runtime runs the detector on it). Until
 command arrives the world does not move (a robot waiting on its stand). When a step (with its
 renders) takes longer than the period, the simulation falls behind the wall clock rather than
 skipping physics: the state's time stamps are the simulation's, and ``achieved_rtf`` in the
-exit summary says how fast it ran. It exits on a ``QUIT`` datagram or when its parent dies;
+exit summary says how fast it ran. A period in which no new command arrived (the runtime was late,
+or had stopped) steps on the previous one, as the robot would: ``held_periods`` counts them and
+``first_held_step`` gives the first (``steps`` when none was). It exits on a ``QUIT`` datagram or when its parent dies;
 it ignores SIGINT (a Ctrl-C in the terminal reaches the whole process group: the runtime
 handles it and then sends QUIT).
 
@@ -118,8 +120,10 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
     dt_s = 1.0 / robot.control_rate_hz
     command: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     seq, steps, started, quit_ = 0, 0, None, False
+    held, first_held = 0, -1  # periods stepped on the previous command (no new one had arrived)
     try:
         while not quit_ and os.getppid() == parent:
+            fresh = False
             while True:  # the latest command wins
                 try:
                     kind, content = wire.unpack(sock.recv(4096))
@@ -130,8 +134,11 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
                 if kind == "quit":
                     quit_ = True
                 elif kind == "command":
-                    command = content[1:]  # type: ignore[index]
+                    command, fresh = content[1:], True  # type: ignore[index]
             if command is not None:
+                if not fresh:
+                    held += 1
+                    first_held = steps if first_held < 0 else first_held
                 started = time.monotonic() if started is None else started
                 robot.send(*command)
                 steps += 1
@@ -155,7 +162,12 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
         if cameras is not None:
             cameras.close()
         robot.close()
-    return {"steps": float(steps), "achieved_rtf": steps * dt_s / wall if wall > 0 else 0.0}
+    return {
+        "steps": float(steps),
+        "achieved_rtf": steps * dt_s / wall if wall > 0 else 0.0,
+        "held_periods": float(held),
+        "first_held_step": float(first_held if first_held >= 0 else steps),
+    }
 
 
 if __name__ == "__main__":

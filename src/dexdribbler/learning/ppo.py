@@ -12,6 +12,7 @@ checkpoint state) is rsl-rl's.
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import Any
 
 import torch
 from rsl_rl.algorithms import PPO
@@ -129,11 +130,45 @@ class EstimatorPPO(PPO):
             for name in ("_mean", "_var", "_std"):
                 getattr(normalizer, name)[:, cols] = getattr(stats, name)
 
+    def _normalizers(self) -> dict[str, object]:
+        return {
+            "actor.obs": self.actor.obs_normalizer,
+            "actor.target": self.actor.target_normalizer,
+            "critic.obs": self.critic.obs_normalizer,
+        }
+
+    def fresh_state(self) -> dict[str, Any] | None:
+        """What a checkpoint keeps of :attr:`fresh_columns` while they are still being estimated
+        (None after that: the normalisers' own state holds them), so that a resumed warm-up goes on
+        estimating them from the same statistics."""
+        if self.fresh_updates_left <= 0 or not self.fresh_columns:
+            return None
+        names = {id(normalizer): name for name, normalizer in self._normalizers().items()}
+        stats = [s.state_dict() for s in self._fresh_stats] or [None] * len(self.fresh_columns)
+        return {
+            "updates_left": self.fresh_updates_left,
+            "columns": [(names[id(n)], cols, s) for (n, cols), s in zip(self.fresh_columns, stats, strict=True)],
+        }
+
+    def load_fresh_state(self, state: dict[str, Any] | None) -> None:
+        """Restore :meth:`fresh_state` (None: nothing left to estimate)."""
+        if state is None:
+            self.fresh_updates_left, self.fresh_columns, self._fresh_stats = 0, [], []
+            return
+        normalizers = self._normalizers()
+        self.fresh_updates_left = int(state["updates_left"])
+        self.fresh_columns = [(normalizers[name], list(cols)) for name, cols, _ in state["columns"]]
+        self._fresh_stats = []
+        if state["columns"][0][2] is not None:
+            for _, cols, stats in state["columns"]:
+                self._fresh_stats.append(EmpiricalNormalization(len(cols)).to(self.device))
+                self._fresh_stats[-1].load_state_dict(stats)
+
     def update(self) -> dict[str, float]:
         if self.actor.is_recurrent or self.critic.is_recurrent:
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
-        updates, mirror_error = 0, float("nan")
+        updates, mirror_error, anchor_kl_logged = 0, float("nan"), float("nan")
         if self.previous_update_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
             self.learning_rate = self.MIN_LEARNING_RATE
             for group in self.optimizer.param_groups:
@@ -176,14 +211,16 @@ class EstimatorPPO(PPO):
                 - self.entropy_coef * entropy.mean()
                 + self.estimator_loss_coef * estimator_loss
             )
-            if self.anchor is not None and not self.actor_frozen:  # logged also once beta reached 0
-                with torch.no_grad():
+            if self.anchor is not None and not self.actor_frozen and (self.anchor_coef > 0 or updates == 0):
+                with torch.no_grad():  # once beta reached 0: logged on the first mini-batch only
                     self.anchor(batch.observations[:n], stochastic_output=True)
                     anchor_params = tuple(p.detach() for p in self.anchor.output_distribution_params)
                 anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
                 if self.anchor_coef > 0:
                     loss = loss + self.anchor_coef * anchor_kl
-                sums["anchor_kl"] += anchor_kl.item()
+                    sums["anchor_kl"] += anchor_kl.item()
+                else:
+                    anchor_kl_logged = anchor_kl.item()
             if self.symmetry and self.symmetry.use_mirror_loss:
                 mirror_loss = self.symmetry.compute_loss(self.actor, batch, n)
                 loss = loss + self.symmetry.mirror_loss_coeff * mirror_loss
@@ -226,4 +263,6 @@ class EstimatorPPO(PPO):
         means = {k: v / max(updates, 1) for k, v in sums.items()}
         if self.symmetry and not self.symmetry.use_mirror_loss:
             means["symmetry"] = mirror_error
+        if self.anchor is not None and self.anchor_coef == 0 and not self.actor_frozen:
+            means["anchor_kl"] = anchor_kl_logged
         return means

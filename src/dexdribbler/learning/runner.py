@@ -153,6 +153,7 @@ class Trainer:
             "critic_warmup": self.critic_warmup,
             "new_input_columns": None if self.alg.new_input_columns is None else self.alg.new_input_columns.tolist(),
             "anchor": None if self.alg.anchor is None else self.alg.anchor.state_dict(),
+            "fresh_columns": self.alg.fresh_state(),
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy_global": np.random.get_state(),
@@ -186,6 +187,7 @@ class Trainer:
         self.alg.previous_update_frozen = 0 < self.iteration <= self.critic_warmup
         if state.get("new_input_columns") is not None:
             self.alg.new_input_columns = torch.tensor(state["new_input_columns"], dtype=torch.long)
+        self.alg.load_fresh_state(state.get("fresh_columns"))  # a warm-up still estimating the new columns
         if state.get("anchor") is not None:  # the run's own source policy, as it was transferred
             self.alg.anchor = frozen_copy(self.alg.actor)
             self.alg.anchor.load_state_dict(state["anchor"])
