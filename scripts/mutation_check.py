@@ -211,6 +211,8 @@ FAULTS = (
           "", ("tests/sim/test_randomization.py",)),
     Fault("fresh_columns_never_estimated", L + "ppo.py", "        self._estimate_fresh_columns(obs)\n", "",
           ("tests/learning/test_transfer.py",)),
+    Fault("fresh_state_not_checkpointed", L + "runner.py", '"fresh_columns": self.alg.fresh_state(),',
+          '"fresh_columns": None,', ("tests/learning/test_transfer.py",)),
     Fault("anchor_never_applied", L + "ppo.py", "loss = loss + self.anchor_coef * anchor_kl", "loss = loss",
           ("tests/learning/test_transfer.py",)),
     Fault("audit_contact_damping_halved", S + "restitution.py",

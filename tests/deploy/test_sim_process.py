@@ -93,8 +93,8 @@ def test_the_runtime_drives_the_sim_process_in_real_time_as_it_drives_the_lockst
     _, process = read_log(logs["sim"])
     _, lockstep = read_log(logs["sim-lockstep"])
     # the soft start is the same command sequence: every command applied in its own period gives the
-    # same motion, up to the first period a late command (a busy host) left to its predecessor
-    in_time = int(summary_of(logs["sim"])["robot_first_held_step"])
+    # same motion, up to the first period that a late command (a busy host) left to its predecessor
+    in_time = int(summary_of(logs["sim"])["robot_first_irregular_step"])
     assert in_time >= 10, in_time
     rows = min(25, in_time)
     np.testing.assert_allclose(process["joint_pos_rad"][:rows], lockstep["joint_pos_rad"][:rows], atol=1e-4)
@@ -244,3 +244,17 @@ def test_the_dribble_and_stop_verdict_of_a_log_is_eval_stops() -> None:
     assert verdict["stop_success"] == 0.0 and verdict["ball_forward_m"] == pytest.approx(149 * dt, abs=1e-9)
     short = {k: v[: soft + 150] for k, v in log.items()}  # too short for the script, no fault: no verdict
     assert dribble_and_stop_verdict(short, dt) == {}
+
+
+def test_the_sim_process_tells_held_and_superseded_commands_from_regular_ones() -> None:
+    from dexdribbler.deploy.sim_server import CommandRegularity
+
+    r = CommandRegularity()
+    for step, arrived in enumerate([0, 1, 2, -1, 3, 5, 6, -1, -1]):  # late at 3, 4 replaced at 5, stopped
+        r.period(step, arrived)
+    assert (r.held, r.superseded, r.first) == (1, 1, 3)
+    regular = CommandRegularity()
+    for step in range(5):
+        regular.period(step, step)
+    regular.period(5, -1)  # the runtime stopped: not counted
+    assert (regular.held, regular.superseded, regular.first) == (0, 0, -1)

@@ -155,8 +155,15 @@ def test_the_anchor_keeps_a_fine_tuned_policy_near_its_source_and_survives_a_res
     assert all(param.grad is None for param in source.parameters())
     assert all(row["anchor_kl"] > 0 for row in held.rows)  # (the source has a critic: no warm-up)
     assert all(math.isnan(row["anchor_kl"]) for row in free.rows)
-    decayed = run("decayed", 50.0, anchor_iterations=1)  # beta 0 after the first update: still logged
+    # beta 0 after the first update: logged, the anchor run on one mini-batch an update
+    cfg = tiny_cfg(tmp_path, init=str(locomotion_run), iterations=4, anchor_coef=50.0, anchor_iterations=1,
+                   run_name="decayed", ppo=fast)  # fmt: skip
+    decayed = Trainer(cfg, quiet=True)
+    calls = []
+    decayed.alg.anchor.register_forward_hook(lambda *_: calls.append(1))
+    decayed.learn()
     assert all(row["anchor_kl"] > 0 for row in decayed.rows)
+    assert len(calls) == fast.num_learning_epochs * fast.num_mini_batches + 3
     decayed.close()
     # the schedule: constant, or falling to 0 over anchor_iterations policy updates
     assert anchor_weight(replace(held.cfg, anchor_iterations=4), -1) == 0.0
@@ -214,6 +221,9 @@ def test_an_interrupted_critic_warm_up_goes_on_estimating_the_new_columns(tmp_pa
     back = Trainer(replace(cfg, resume=str(trainer.run_dir / "last.pt"), iterations=2), quiet=True)
     assert back.alg.fresh_updates_left == left
     assert [s.count.item() for s in back.alg._fresh_stats] == counts
+    assert [(name, cols) for name, cols, _ in back.alg.fresh_state()["columns"]] == [
+        (name, cols) for name, cols, _ in trainer.alg.fresh_state()["columns"]
+    ]  # each normaliser's own columns
     normalizer, cols = next((n, c) for n, c in back.alg.fresh_columns if n is back.alg.actor.obs_normalizer)
     before = normalizer._mean[0, cols].clone()  # the ball terms: they change at every step
     back.learn()
@@ -221,4 +231,6 @@ def test_an_interrupted_critic_warm_up_goes_on_estimating_the_new_columns(tmp_pa
     samples = cfg.num_envs * cfg.ppo.num_steps_per_env
     assert [s.count.item() for s in back.alg._fresh_stats] == [c + samples for c in counts]
     assert not torch.equal(normalizer._mean[0, cols], before)
+    for (n, c), stats in zip(back.alg.fresh_columns, back.alg._fresh_stats, strict=True):
+        assert torch.equal(n._mean[:, c], stats._mean)  # the columns are the gathered statistics
     back.close()

@@ -10,11 +10,13 @@ shared memory (``cameras="images"``; the runtime runs the detector on it). Until
 command arrives the world does not move (a robot waiting on its stand). When a step (with its
 renders) takes longer than the period, the simulation falls behind the wall clock rather than
 skipping physics: the state's time stamps are the simulation's, and ``achieved_rtf`` in the
-exit summary says how fast it ran. A period in which no new command arrived (the runtime was late,
-or had stopped) steps on the previous one, as the robot would: ``held_periods`` counts them and
-``first_held_step`` gives the first (``steps`` when none was). It exits on a ``QUIT`` datagram or when its parent dies;
-it ignores SIGINT (a Ctrl-C in the terminal reaches the whole process group: the runtime
-handles it and then sends QUIT).
+exit summary says how fast it ran. A period in which no new command arrived (the runtime was late)
+steps on the previous one, as the robot would: ``held_periods`` counts them,
+``superseded_commands`` the commands a newer one replaced before any period applied them, and
+``first_irregular_step`` gives the first period of either kind (``steps`` when every command had
+its own period; the periods after the runtime's last command are not counted). It exits on a
+``QUIT`` datagram or when its parent dies; it ignores SIGINT (a Ctrl-C in the terminal reaches
+the whole process group: the runtime handles it and then sends QUIT).
 
     python -m dexdribbler.deploy.sim_server '{"client_port": 40123, ...}'   (``SimServerCfg`` as JSON)
 """
@@ -120,11 +122,11 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
     dt_s = 1.0 / robot.control_rate_hz
     command: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     seq, steps, started, quit_ = 0, 0, None, False
-    held, first_held = 0, -1  # periods stepped on the previous command (no new one had arrived)
+    regularity = CommandRegularity()
     try:
         while not quit_ and os.getppid() == parent:
-            fresh = False
-            while True:  # the latest command wins
+            arrived = -1  # the sequence number of the newest command that arrived this period
+            while True:  # the newest command wins (an older one arriving late is dropped)
                 try:
                     kind, content = wire.unpack(sock.recv(4096))
                 except BlockingIOError:
@@ -133,12 +135,10 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
                     continue  # a stray datagram: ignored, as the robot would
                 if kind == "quit":
                     quit_ = True
-                elif kind == "command":
-                    command, fresh = content[1:], True  # type: ignore[index]
+                elif kind == "command" and content[0] > max(arrived, regularity.applied):  # type: ignore[index]
+                    command, arrived = content[1:], content[0]  # type: ignore[index]
             if command is not None:
-                if not fresh:
-                    held += 1
-                    first_held = steps if first_held < 0 else first_held
+                regularity.period(steps, arrived)
                 started = time.monotonic() if started is None else started
                 robot.send(*command)
                 steps += 1
@@ -165,9 +165,45 @@ def serve(cfg: SimServerCfg) -> dict[str, float]:
     return {
         "steps": float(steps),
         "achieved_rtf": steps * dt_s / wall if wall > 0 else 0.0,
-        "held_periods": float(held),
-        "first_held_step": float(first_held if first_held >= 0 else steps),
+        "held_periods": float(regularity.held),
+        "superseded_commands": float(regularity.superseded),
+        "first_irregular_step": float(regularity.first if regularity.first >= 0 else steps),
     }
+
+
+class CommandRegularity:
+    """Whether every command was applied in its own period: a period that steps on the previous
+    command (none arrived: the runtime was late) is *held*, a command that a newer one replaced
+    before any period applied it is *superseded*. The periods after the last command (the runtime
+    stopping) are not counted."""
+
+    def __init__(self) -> None:
+        self.applied = -1
+        """Sequence number of the command applied last (-1: none yet)."""
+        self.held = 0
+        """Periods that stepped on a command applied before, with a newer one still to come."""
+        self.superseded = 0
+        """Commands never applied."""
+        self.first = -1
+        """The first period (0-based) that was held or applied a command after a superseded one."""
+        self._pending: list[int] = []
+
+    def period(self, step: int, arrived: int) -> None:
+        """Period ``step`` applies command ``arrived`` (-1: none arrived, the previous one stands)."""
+        if arrived < 0:
+            self._pending.append(step)
+            return
+        if self._pending:  # held periods, now that a later command came
+            self.held += len(self._pending)
+            self._mark(self._pending[0])
+            self._pending = []
+        if self.applied >= 0 and arrived > self.applied + 1:
+            self.superseded += arrived - self.applied - 1
+            self._mark(step)
+        self.applied = arrived
+
+    def _mark(self, step: int) -> None:
+        self.first = step if self.first < 0 else min(self.first, step)
 
 
 if __name__ == "__main__":

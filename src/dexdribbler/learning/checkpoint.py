@@ -3,7 +3,9 @@
 A checkpoint holds the actor (with estimator and normalisers), the critic, the optimiser
 (with the adaptive learning rate), the iteration, the RNG states of torch, numpy (the
 world) and the env's generators (torch; numpy for the observation noise), the training
-config and the observation layout. A file that is not a dexdribbler checkpoint, is
+config and the observation layout, and of a warm start (``train --init``) the critic warm-up's
+length, the new input columns, the anchor (``learning/anchor.py``) and the new columns'
+statistics while they are still gathered (``EstimatorPPO.fresh_state``). A file that is not a dexdribbler checkpoint, is
 truncated, or was trained for another method or observation layout gets a clear error.
 """
 

@@ -159,7 +159,7 @@ class EstimatorPPO(PPO):
         self.fresh_updates_left = int(state["updates_left"])
         self.fresh_columns = [(normalizers[name], list(cols)) for name, cols, _ in state["columns"]]
         self._fresh_stats = []
-        if state["columns"][0][2] is not None:
+        if all(stats is not None for _, _, stats in state["columns"]):
             for _, cols, stats in state["columns"]:
                 self._fresh_stats.append(EmpiricalNormalization(len(cols)).to(self.device))
                 self._fresh_stats[-1].load_state_dict(stats)
@@ -215,7 +215,8 @@ class EstimatorPPO(PPO):
                 with torch.no_grad():  # once beta reached 0: logged on the first mini-batch only
                     self.anchor(batch.observations[:n], stochastic_output=True)
                     anchor_params = tuple(p.detach() for p in self.anchor.output_distribution_params)
-                anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
+                with torch.set_grad_enabled(self.anchor_coef > 0):
+                    anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
                 if self.anchor_coef > 0:
                     loss = loss + self.anchor_coef * anchor_kl
                     sums["anchor_kl"] += anchor_kl.item()
