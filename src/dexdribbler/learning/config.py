@@ -210,7 +210,7 @@ class TrainCfg:
         init: start the networks from a trained policy of this or another task (a checkpoint,
             a policy file or ``pretrained:NAME``): matching inputs and outputs by name, new
             inputs at zero weight (``learning/transfer.py``); the optimiser starts fresh.
-            ``auto``: the Go1's dribbling task starts from ``pretrained:go1_locomotion`` (the
+            ``auto``: the Go1's dribbling task starts from ``pretrained:go1_locomotion_v1`` (the
             staged recipe), the locomotion task and other robots from scratch; ``none``: from scratch.
         critic_warmup_iterations: with ``init`` from a source without a critic (a shipped
             policy file), the first this many iterations update only the critic; the actor and
