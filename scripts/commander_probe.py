@@ -3,7 +3,7 @@
     python scripts/commander_probe.py train runs/commander --iterations 200      # ~75 min on 2 cores
     python scripts/commander_probe.py eval runs/commander/last.pt --terrains mid low --runs 32 --seed 0
 
-Hierarchical RL over ``pretrained:go1_locomotion`` (``GuidedPolicy.act``, the walker of the
+Hierarchical RL over ``pretrained:go1_locomotion_v2`` (``GuidedPolicy.act``, the walker of the
 ``guided:`` and ``pusher:`` baselines): a small actor-critic (2 x 128, ELU) chooses the walker's
 command a = (vx, vy yaw frame, yaw rate), clipped to [-1, 1], held for ``--repeat`` control steps
 (0.1 s at 5), from the simulator's state in the yaw frame (privileged: a teacher's view):
@@ -42,7 +42,7 @@ from dexdribbler.tasks.commands import CommandCfg
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.utils.rotations import rotate_yaw_inverse
 
-WALKER = "pretrained:go1_locomotion"
+WALKER = "pretrained:go1_locomotion_v2"
 
 
 def probe_env_cfg():
