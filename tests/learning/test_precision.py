@@ -57,3 +57,34 @@ def test_one_bf16_update_matches_fp32_on_a_fixed_batch(tmp_path: Path) -> None:
     assert torch.nn.functional.cosine_similarity(moved, moved_bf16, dim=0) > 0.9
     assert moved_bf16.norm() == pytest.approx(moved.norm().item(), rel=0.2)
     trainer.close()
+
+
+def test_the_update_profile_splits_matrix_products_from_activations_and_the_rest() -> None:
+    from torch.profiler import ProfilerActivity, profile
+
+    from dexdribbler.bench.train import update_profile_s
+
+    net = torch.nn.Sequential(torch.nn.Linear(64, 256), torch.nn.ELU(), torch.nn.Linear(256, 8))
+    x = torch.randn(4096, 64)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        net(x).pow(2).mean().backward()
+    events = [(e.key, e.self_cpu_time_total / 1e6) for e in prof.key_averages()]
+    split = update_profile_s(events)
+    assert split["matmul"] > 0 and split["activation"] > 0 and split["other"] > 0
+    assert split["total"] == pytest.approx(sum(seconds for _, seconds in events))
+    assert split["matmul"] + split["activation"] + split["other"] == pytest.approx(split["total"])
+    assert update_profile_s([("aten::mm", 2.0), ("aten::elu_backward", 1.0), ("aten::index", 0.5)]) == {
+        "matmul": 2.0, "activation": 1.0, "other": 0.5, "total": 3.5,
+    }  # fmt: skip
+
+
+def test_bench_train_profiles_the_measured_updates() -> None:
+    from dexdribbler.bench.train import BenchTrainCfg, run_bench_train
+
+    result = run_bench_train(
+        BenchTrainCfg(task="locomotion", num_envs=16, iterations=1, threads=1, compile=False, precision="fp32",
+                      profile_update=True)
+    )  # fmt: skip
+    split = result["update_profile_s_per_iteration"]
+    # self times: no operator counted twice (its total stays near the unprofiled update's time)
+    assert split["matmul"] > 0 and split["total"] <= 3 * result["update_s_per_iteration"]

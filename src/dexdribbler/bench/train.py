@@ -3,7 +3,11 @@
 Runs a few PPO iterations of the chosen preset and reports env steps per second including
 learning, and where the time goes: physics (the world's batched MuJoCo step), env logic
 (observations, rewards, guidance, resets: the rest of ``env.step``), inference (actor and
-critic forward passes during the rollout) and update (PPO + estimator epochs).
+critic forward passes during the rollout) and update (PPO + estimator epochs). With
+``--profile-update`` the measured updates run under the torch profiler and the update's CPU time
+is split into matrix products (``aten::mm``/``addmm``/``bmm``, forward and backward), the
+activations (ELU and its gradient) and the rest (mini-batch gathering, distributions, losses,
+Adam, normalisers): what bf16 speeds up and what it does not.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ class BenchTrainCfg:
         precision: network arithmetic as in training (``auto``, ``fp32``, ``bf16``), or
             ``compare``: fp32 and bf16 one after the other in this process, with the update's
             speed-up.
+        profile_update: after the measured iterations, run one more whose update runs under the
+            torch profiler, and split its CPU time by operator class (:func:`update_profile_s`;
+            the measured iterations' times are not profiled).
         json: print one JSON object.
     """
 
@@ -53,7 +60,41 @@ class BenchTrainCfg:
     model: ModelCfg = field(default_factory=ModelCfg)
     compile: bool = COMPILE_DEFAULT
     precision: Literal["auto", "fp32", "bf16", "compare"] = "auto"
+    profile_update: bool = False
     json: bool = False
+
+
+MATMUL_OPS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
+ACTIVATION_OPS = ("aten::elu", "aten::elu_backward")
+
+
+def update_profile_s(events: list[tuple[str, float]]) -> dict[str, float]:
+    """(operator name, self CPU time in s) pairs -> the seconds in ``matmul`` (:data:`MATMUL_OPS`),
+    ``activation`` (:data:`ACTIVATION_OPS`) and ``other`` (the rest), and their ``total``."""
+    split = {"matmul": 0.0, "activation": 0.0, "other": 0.0}
+    for name, seconds in events:
+        split["matmul" if name in MATMUL_OPS else "activation" if name in ACTIVATION_OPS else "other"] += seconds
+    return {**split, "total": sum(split.values())}
+
+
+def _profile_one_update(trainer: object) -> dict[str, float]:
+    """:func:`update_profile_s` of the update of one more training iteration of ``trainer``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    alg, profiles = trainer.alg, []  # type: ignore[attr-defined]
+    update = alg.update
+
+    def profiled() -> dict:
+        with profile(activities=[ProfilerActivity.CPU]) as prof:
+            result = update()
+        profiles.append(prof)
+        return result
+
+    alg.update = profiled
+    trainer.cfg.iterations += 1  # type: ignore[attr-defined]
+    trainer.learn()  # type: ignore[attr-defined]
+    alg.update = update
+    return update_profile_s([(e.key, e.self_cpu_time_total / 1e6) for p in profiles for e in p.key_averages()])
 
 
 def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
@@ -63,7 +104,11 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
             results["fp32"]["breakdown_s_per_iteration"]["update"]
             / results["bf16"]["breakdown_s_per_iteration"]["update"]
         )  # type: ignore[index]
-        return {**results["bf16"], "precision": "compare", "fp32": results["fp32"], "update_speedup_bf16": speedup}
+        result = {**results["bf16"], "precision": "compare", "fp32": results["fp32"], "update_speedup_bf16": speedup}
+        if cfg.profile_update:
+            fp32, bf16 = (results[p]["update_profile_s_per_iteration"] for p in ("fp32", "bf16"))
+            result["profile_speedup_bf16"] = {k: fp32[k] / bf16[k] for k in fp32 if bf16[k] > 0}  # type: ignore[index]
+        return result
     return _run(cfg, cfg.precision)
 
 
@@ -89,6 +134,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         rows = trainer.learn()[1:]
         wall = time.perf_counter() - start
         physics_s = timers.seconds["World.step (physics + world bookkeeping)"]
+        profile = _profile_one_update(trainer) if cfg.profile_update else None
         compiled = trainer.env.math_compiled
         resolved = trainer.precision
         malloc = trainer.malloc
@@ -108,6 +154,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         "precision": resolved,
         "malloc": malloc,
         "update_s_per_iteration": sum(r["update_s"] for r in rows) / cfg.iterations,
+        "update_profile_s_per_iteration": profile,
         "settings": asdict(cfg),
     }
 
@@ -117,9 +164,19 @@ def main(cfg: BenchTrainCfg) -> dict[str, object]:
     if cfg.json:
         print(json.dumps(result))
     else:
-        b = result["breakdown_s_per_iteration"]
-        print(f"{result['env_steps_per_s']:.0f} env steps/s end to end ({result['precision']}); per iteration (s): "
-              + ", ".join(f"{k} {v:.2f}" for k, v in b.items()))  # type: ignore[union-attr]  # fmt: skip
-        if "update_speedup_bf16" in result:
+        compare = "update_speedup_bf16" in result
+        runs = {"fp32": result["fp32"], "bf16": result} if compare else {result["precision"]: result}
+        for precision, run in runs.items():
+            b = run["breakdown_s_per_iteration"]  # type: ignore[index]
+            print(f"{run['env_steps_per_s']:.0f} env steps/s end to end ({precision}); per iteration (s): "
+                  + ", ".join(f"{k} {v:.2f}" for k, v in b.items()))  # type: ignore[union-attr]  # fmt: skip
+        for precision, run in runs.items() if cfg.profile_update else ():
+            split = run["update_profile_s_per_iteration"]  # type: ignore[index]
+            print(f"update CPU time per iteration ({precision}, s): "
+                  + ", ".join(f"{k} {v:.2f}" for k, v in split.items()))  # type: ignore[union-attr]  # fmt: skip
+        if compare:
             print(f"update {result['update_speedup_bf16']:.2f}x faster in bf16 than fp32")
+        if "profile_speedup_bf16" in result:
+            print("bf16 speed-up by operator class: "
+                  + ", ".join(f"{k} {v:.2f}x" for k, v in result["profile_speedup_bf16"].items()))  # type: ignore[union-attr]  # fmt: skip
     return result
