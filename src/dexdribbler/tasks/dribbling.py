@@ -116,6 +116,11 @@ REWARD_TERMS = (
     ),
     reward_term(
         0.0,
+        R.ball_foot_impact,
+        lambda c: R.ball_foot_impact(c.s.foot_pos_w, c.s.foot_speed, c.s.ball_pos_w, _rc(c).foot_impact_near_m),
+    ),
+    reward_term(
+        0.0,
         R.dribbling_ball_vel_linear,
         lambda c: R.dribbling_ball_vel_linear(c.env.command_w, c.s.ball_vel_w, _rc(c).linear_min_speed_mps),
     ),
@@ -142,6 +147,8 @@ class RewardCfg:
         front_spot_b_m: (x, y) of dribbling_ball_in_front's spot, body frame (m; the Go1's: the
             ball, radius 0.09 m, touching the front feet, 0.19 m ahead of the base, from in front).
         front_spot_sigma_m: width of dribbling_ball_in_front (m).
+        foot_impact_near_m: a foot counts in ball_foot_impact when its centre is this close to the
+            ball's (m; the Go1's ball radius 0.09 m plus its foot radius 0.02 m and 0.04 m).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
             ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
@@ -158,6 +165,7 @@ class RewardCfg:
     linear_min_speed_mps: float = 0.3
     front_spot_b_m: tuple[float, float] = (0.32, 0.0)
     front_spot_sigma_m: float = 0.12
+    foot_impact_near_m: float = 0.15
     negative_sigma: float = 0.02
     combination: Literal["multiplicative", "additive"] = "multiplicative"
     collision_threshold_n: float = 0.1
@@ -171,6 +179,7 @@ class RewardCfg:
             "body_vel_sigma",
             "negative_sigma",
             "front_spot_sigma_m",
+            "foot_impact_near_m",
         )
         for name in (*positive, "linear_min_speed_mps"):
             if not getattr(self, name) > 0:
