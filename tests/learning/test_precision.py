@@ -78,7 +78,8 @@ def test_the_update_profile_splits_matrix_products_from_activations_and_the_rest
     }  # fmt: skip
 
 
-def test_bench_train_profiles_the_measured_updates() -> None:
+@pytest.mark.slow
+def test_bench_train_profiles_one_more_update_after_the_measured_ones() -> None:
     from dexdribbler.bench.train import BenchTrainCfg, run_bench_train
 
     result = run_bench_train(
@@ -86,5 +87,8 @@ def test_bench_train_profiles_the_measured_updates() -> None:
                       profile_update=True)
     )  # fmt: skip
     split = result["update_profile_s_per_iteration"]
-    # self times: no operator counted twice (its total stays near the unprofiled update's time)
-    assert split["matmul"] > 0 and split["total"] <= 3 * result["update_s_per_iteration"]
+    # self times: no operator counted twice (their sum stays within the profiled update's wall time; the
+    # operators' total times, nested, would add up to more)
+    assert split["matmul"] > 0 and 0.3 * split["profiled_update_s"] < split["total"] <= 1.1 * split["profiled_update_s"]
+    with pytest.raises(ValueError, match="--profile-update splits CPU time"):
+        BenchTrainCfg(device="cuda", profile_update=True)

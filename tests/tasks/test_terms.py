@@ -187,9 +187,10 @@ def test_ball_foot_impact_counts_the_speed_of_the_feet_near_the_ball_only() -> N
     ball = torch.tensor([[1.0, 0.0, 0.09], [1.0, 0.0, 0.09]])
     feet = torch.zeros(2, 4, 3)
     feet[:, :, 2] = 0.02
-    feet[0, 0, :2] = torch.tensor([0.89, 0.0])  # touching the ball (0.11 m between centres)
-    feet[0, 1, :2] = torch.tensor([0.80, 0.0])  # 0.21 m: away
+    feet[0, 0, :2] = torch.tensor([1.0 - (0.11**2 - 0.07**2) ** 0.5, 0.0])  # touching: 0.11 m between centres
+    feet[0, 1, :2] = torch.tensor([0.80, 0.0])  # 0.21 m (3D): away
+    feet[0, 2, :2] = torch.tensor([1.0, 0.14])  # 0.14 m horizontally, 0.157 m in 3D: away at 0.15
     feet[1, :, 0] = -1.0  # all far
-    speed = torch.tensor([[2.0, 3.0, 0.5, 0.5], [4.0, 4.0, 4.0, 4.0]])
+    speed = torch.tensor([[2.0, 3.0, 1.0, 0.5], [4.0, 4.0, 4.0, 4.0]])
     assert R.ball_foot_impact(feet, speed, ball, 0.15).tolist() == pytest.approx([4.0, 0.0])
-    assert R.ball_foot_impact(feet, speed, ball, 0.25).tolist() == pytest.approx([13.0, 0.0])
+    assert R.ball_foot_impact(feet, speed, ball, 0.25).tolist() == pytest.approx([14.0, 0.0])

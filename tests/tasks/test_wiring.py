@@ -315,3 +315,34 @@ def test_foot_targets_are_the_raibert_heuristic_of_v_ref_in_the_yaw_frame() -> N
     torch.testing.assert_close(env.guidance_state["foot_targets_w"].double(), expected, rtol=1e-4, atol=1e-5)
     assert (phase[0].abs() > 0.1).any() and v_ref_yaw[0].norm() > 0.3  # a state where the offsets matter
     env.close()
+
+
+def test_the_foot_impact_penalty_sees_the_feet_at_the_ball_of_its_own_env() -> None:
+    from dexdribbler.tasks import rewards as R
+
+    env = _env(rewards=RewardCfg(scales=RewardScales(ball_foot_impact=-1.0)))
+    env.step(torch.zeros(2, 12))
+    foot_w = env.world.snapshot().foot_pos_w[0, 0].double()  # env 0's first foot
+
+    def ball_at_foot(env: DribbleEnv, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        c, cv = env.world.index.ball_qpos.start, env.world.index.ball_qvel.start
+        qpos[0, c : c + 3] = foot_w + torch.tensor([0.12, 0.0, 0.07], dtype=qpos.dtype)
+        qvel[0, cv : cv + 6] = 0.0
+
+    row = env.reward_table.row("ball_foot_impact")
+    before = env.state.episode_sums[row].clone()
+    w = env.world
+    qpos, qvel = w.backend.qpos.clone(), w.backend.qvel.clone()
+    ball_at_foot(env, qpos, qvel)
+    w.backend.set_state(torch.arange(env.num_envs), qpos, qvel, time=w.backend.sim_time.clone())
+    actions = torch.zeros(2, 12)
+    expected = torch.zeros(2)
+    for k in range(10):  # the first leg swings back and forth at the ball
+        actions[:, :3] = torch.tensor([0.0, -1.5, 1.5]) * (1 if k % 4 < 2 else -1)
+        env.step(actions)
+        s = env.world.snapshot()
+        expected += R.ball_foot_impact(s.foot_pos_w, s.foot_speed, s.ball_pos_w, RewardCfg().foot_impact_near_m)
+    gained = env.state.episode_sums[row] - before
+    assert expected[0] > 0.01 and expected[1] == 0.0  # env 0's foot moves at its ball; env 1's ball is away
+    torch.testing.assert_close(gained.double(), expected.double(), rtol=1e-4, atol=1e-6)
+    env.close()

@@ -4,10 +4,10 @@ Runs a few PPO iterations of the chosen preset and reports env steps per second 
 learning, and where the time goes: physics (the world's batched MuJoCo step), env logic
 (observations, rewards, guidance, resets: the rest of ``env.step``), inference (actor and
 critic forward passes during the rollout) and update (PPO + estimator epochs). With
-``--profile-update`` the measured updates run under the torch profiler and the update's CPU time
-is split into matrix products (``aten::mm``/``addmm``/``bmm``, forward and backward), the
-activations (ELU and its gradient) and the rest (mini-batch gathering, distributions, losses,
-Adam, normalisers): what bf16 speeds up and what it does not.
+``--profile-update`` one more iteration follows the measured ones, its update under the torch
+profiler, and that update's CPU time is split into matrix products (``aten::mm``/``addmm``/``bmm``,
+forward and backward), the activations (ELU and its gradient) and the rest (mini-batch gathering,
+distributions, losses, Adam, normalisers, bf16's casts): what bf16 speeds up and what it does not.
 """
 
 from __future__ import annotations
@@ -16,10 +16,13 @@ import json
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from dexdribbler.learning.config import ModelCfg, PPOCfg, TrainCfg, cpu_ppo, on_robot, stage_env
 from dexdribbler.utils.compile import COMPILE_DEFAULT
+
+if TYPE_CHECKING:
+    from dexdribbler.learning.runner import Trainer
 
 
 @dataclass
@@ -44,7 +47,8 @@ class BenchTrainCfg:
             speed-up.
         profile_update: after the measured iterations, run one more whose update runs under the
             torch profiler, and split its CPU time by operator class (:func:`update_profile_s`;
-            the measured iterations' times are not profiled).
+            the measured iterations' times are not profiled; CPU only: on a GPU the CPU times
+            are kernel launches).
         json: print one JSON object.
     """
 
@@ -63,38 +67,56 @@ class BenchTrainCfg:
     profile_update: bool = False
     json: bool = False
 
+    def __post_init__(self) -> None:
+        if self.profile_update and (self.device != "cpu" or self.backend != "cpu"):
+            raise ValueError(
+                f"--profile-update splits CPU time: it needs --device cpu --backend cpu, got {self.device!r}, "
+                f"{self.backend!r}"
+            )
+
 
 MATMUL_OPS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
-ACTIVATION_OPS = ("aten::elu", "aten::elu_backward")
+ACTIVATION_OPS = tuple(
+    f"aten::{name}"
+    for act in ("elu", "relu", "tanh", "silu", "gelu", "sigmoid", "leaky_relu", "selu")
+    for name in (act, f"{act}_backward")
+) + ("aten::threshold_backward",)  # (ReLU's gradient)
 
 
 def update_profile_s(events: list[tuple[str, float]]) -> dict[str, float]:
     """(operator name, self CPU time in s) pairs -> the seconds in ``matmul`` (:data:`MATMUL_OPS`),
-    ``activation`` (:data:`ACTIVATION_OPS`) and ``other`` (the rest), and their ``total``."""
+    ``activation`` (:data:`ACTIVATION_OPS`) and ``other`` (the rest), and their ``total`` (self
+    times: no operator counted twice)."""
     split = {"matmul": 0.0, "activation": 0.0, "other": 0.0}
     for name, seconds in events:
         split["matmul" if name in MATMUL_OPS else "activation" if name in ACTIVATION_OPS else "other"] += seconds
     return {**split, "total": sum(split.values())}
 
 
-def _profile_one_update(trainer: object) -> dict[str, float]:
-    """:func:`update_profile_s` of the update of one more training iteration of ``trainer``."""
+def _profile_one_update(trainer: Trainer) -> dict[str, float]:
+    """:func:`update_profile_s` of the update of one more training iteration of ``trainer``, with
+    ``profiled_update_s``: that update's wall time under the profiler."""
     from torch.profiler import ProfilerActivity, profile
 
-    alg, profiles = trainer.alg, []  # type: ignore[attr-defined]
+    alg, profiles, wall = trainer.alg, [], []
     update = alg.update
 
     def profiled() -> dict:
         with profile(activities=[ProfilerActivity.CPU]) as prof:
+            start = time.perf_counter()
             result = update()
+            wall.append(time.perf_counter() - start)
         profiles.append(prof)
         return result
 
-    alg.update = profiled
-    trainer.cfg.iterations += 1  # type: ignore[attr-defined]
-    trainer.learn()  # type: ignore[attr-defined]
-    alg.update = update
-    return update_profile_s([(e.key, e.self_cpu_time_total / 1e6) for p in profiles for e in p.key_averages()])
+    alg.update = profiled  # type: ignore[method-assign]
+    try:
+        trainer.cfg.iterations += 1
+        trainer.learn()
+    finally:
+        alg.update = update  # type: ignore[method-assign]
+    split = update_profile_s([(e.key, e.self_cpu_time_total / 1e6) for p in profiles for e in p.key_averages()])
+    return {**split, "profiled_update_s": sum(wall)}
 
 
 def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
@@ -107,7 +129,8 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         result = {**results["bf16"], "precision": "compare", "fp32": results["fp32"], "update_speedup_bf16": speedup}
         if cfg.profile_update:
             fp32, bf16 = (results[p]["update_profile_s_per_iteration"] for p in ("fp32", "bf16"))
-            result["profile_speedup_bf16"] = {k: fp32[k] / bf16[k] for k in fp32 if bf16[k] > 0}  # type: ignore[index]
+            classes = ("matmul", "activation", "other")  # the profiled iteration's operator classes
+            result["profile_speedup_bf16"] = {k: fp32[k] / bf16[k] for k in classes if bf16[k] > 0}  # type: ignore[index]
         return result
     return _run(cfg, cfg.precision)
 
