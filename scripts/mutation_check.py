@@ -192,6 +192,10 @@ FAULTS = (
     # dribbling-stage training options
     Fault("ball_contact_rule_ignored", T + "dribbling.py", "    if c.env.cfg.terminations.ball_contact_ends:",
           "    if True:", ("tests/tasks/test_wiring.py",)),
+    Fault("foot_impact_feet_swapped", T + "dribbling.py",
+          "R.ball_foot_impact(c.s.foot_pos_w, c.s.foot_speed, c.s.ball_pos_w,",
+          "R.ball_foot_impact(c.s.foot_pos_w, c.s.foot_speed.flip(-1), c.s.ball_pos_w,",
+          ("tests/tasks/test_wiring.py",)),
     Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
           "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
     # independent audit (2026-12-20): written from the source alone, before running any test

@@ -5,8 +5,9 @@ actor, estimator and critic run in bfloat16 under ``torch.autocast``; the weight
 optimiser state, the action distribution (log-probabilities and PPO ratios) and every loss
 stay float32. Only the MLP bodies are autocast (forward hooks on the ``mlp`` and
 ``estimator`` modules, outputs cast back to float32), so a checkpoint is the same in either
-precision. Measured here: the three networks' forward + backward + Adam on 24,576 samples
-2.8x faster in bf16 (docs/learning.md, ``dexdribbler bench train --precision ...``).
+precision. Measured on 2 cores: the whole PPO update 1.91x faster in bf16 with AMX and 1.92x
+with AVX-512 BF16 alone, where its matrix products gain about 2x and the rest nothing
+(docs/learning.md, ``dexdribbler bench train --precision compare --profile-update``).
 """
 
 from __future__ import annotations

@@ -148,7 +148,7 @@ class RewardCfg:
             ball, radius 0.09 m, touching the front feet, 0.19 m ahead of the base, from in front).
         front_spot_sigma_m: width of dribbling_ball_in_front (m).
         foot_impact_near_m: a foot counts in ball_foot_impact when its centre is this close to the
-            ball's (m; the Go1's ball radius 0.09 m plus its foot radius 0.02 m and 0.04 m).
+            ball's (m; the Go1's ball radius 0.09 m plus its foot radius 0.02 m plus a 0.04 m margin).
         negative_sigma: sigma of the combination r_pos exp(r_neg / sigma).
         combination: ``multiplicative`` (released code: r = r_pos exp(r_neg / sigma)) or
             ``additive`` (legged_gym: r = max(r_pos + r_neg, 0), as the locomotion stage; a
