@@ -122,7 +122,7 @@ def ball_foot_impact(
 ) -> torch.Tensor:
     """sum_i 1[|p_foot,i - p_ball| < near_m] |v_foot,i|^2 ((m/s)^2), the feet's speed at the ball.
 
-    A trotting walker's swing feet meet the ball at 1.6 m/s (median; 3 m/s at the 90th
+    A trotting walker's swing feet meet the ball at 1.8 m/s (median; 3 m/s at the 90th
     percentile) and send it off faster than the robot walks (docs/experiments/2026-12-21-pusher-kicks.md).
     ``foot_pos_w`` (N, F, 3), ``foot_speed`` (N, F), ``ball_pos_w`` (N, 3)."""
     near = (foot_pos_w - ball_pos_w[:, None, :]).square().sum(dim=-1) < near_m**2
