@@ -86,7 +86,7 @@ def test_bench_train_profiles_one_more_update_after_the_measured_ones() -> None:
         BenchTrainCfg(task="locomotion", num_envs=16, iterations=1, threads=1, compile=False, precision="fp32",
                       profile_update=True)
     )  # fmt: skip
-    split = result["update_profile_s_per_iteration"]
+    split = result["update_profile"]
     # self times: no operator counted twice (their sum stays within the profiled update's wall time; the
     # operators' total times, nested, would add up to more)
     assert split["matmul"] > 0 and 0.3 * split["profiled_update_s"] < split["total"] <= 1.1 * split["profiled_update_s"]

@@ -128,7 +128,7 @@ def run_bench_train(cfg: BenchTrainCfg) -> dict[str, object]:
         )  # type: ignore[index]
         result = {**results["bf16"], "precision": "compare", "fp32": results["fp32"], "update_speedup_bf16": speedup}
         if cfg.profile_update:
-            fp32, bf16 = (results[p]["update_profile_s_per_iteration"] for p in ("fp32", "bf16"))
+            fp32, bf16 = (results[p]["update_profile"] for p in ("fp32", "bf16"))
             classes = ("matmul", "activation", "other")  # the profiled iteration's operator classes
             result["profile_speedup_bf16"] = {k: fp32[k] / bf16[k] for k in classes if bf16[k] > 0}  # type: ignore[index]
         return result
@@ -177,7 +177,7 @@ def _run(cfg: BenchTrainCfg, precision: str) -> dict[str, object]:
         "precision": resolved,
         "malloc": malloc,
         "update_s_per_iteration": sum(r["update_s"] for r in rows) / cfg.iterations,
-        "update_profile_s_per_iteration": profile,
+        "update_profile": profile,
         "settings": asdict(cfg),
     }
 
@@ -194,8 +194,8 @@ def main(cfg: BenchTrainCfg) -> dict[str, object]:
             print(f"{run['env_steps_per_s']:.0f} env steps/s end to end ({precision}); per iteration (s): "
                   + ", ".join(f"{k} {v:.2f}" for k, v in b.items()))  # type: ignore[union-attr]  # fmt: skip
         for precision, run in runs.items() if cfg.profile_update else ():
-            split = run["update_profile_s_per_iteration"]  # type: ignore[index]
-            print(f"update CPU time per iteration ({precision}, s): "
+            split = run["update_profile"]  # type: ignore[index]
+            print(f"profiled update ({precision}), operators' CPU time (s): "
                   + ", ".join(f"{k} {v:.2f}" for k, v in split.items()))  # type: ignore[union-attr]  # fmt: skip
         if compare:
             print(f"update {result['update_speedup_bf16']:.2f}x faster in bf16 than fp32")
