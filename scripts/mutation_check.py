@@ -196,6 +196,13 @@ FAULTS = (
           "R.ball_foot_impact(c.s.foot_pos_w, c.s.foot_speed, c.s.ball_pos_w,",
           "R.ball_foot_impact(c.s.foot_pos_w, c.s.foot_speed.flip(-1), c.s.ball_pos_w,",
           ("tests/tasks/test_wiring.py",)),
+    Fault("pusher_ball_centred", G + "planner.py",
+          "(behind_m + cone * off_line.abs()) * c_hat - ball_side * foot_offset_m * n_hat",
+          "(behind_m + cone * off_line.abs()) * c_hat", ("tests/learning/test_distill.py",)),
+    Fault("pusher_rounds_on_the_far_side", G + "planner.py",
+          "round_target = ball_pos_w[:, :2] - clear_m * c_hat - ball_side * clear_m * n_hat",
+          "round_target = ball_pos_w[:, :2] - clear_m * c_hat + ball_side * clear_m * n_hat",
+          ("tests/learning/test_distill.py",)),
     Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
           "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
     # independent audit (2026-12-20): written from the source alone, before running any test

@@ -17,18 +17,23 @@ from dexdribbler.learning.runner import Trainer
 from tests.learning.helpers import tiny_cfg
 
 
-def test_the_planner_follows_from_behind_and_goes_round_a_ball_it_is_ahead_of() -> None:
-    ball = torch.tensor([[1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
-    base = torch.tensor([[0.72, 0.0], [1.3, 0.1], [0.0, -2.0]])  # on the spot behind; ahead; far behind (yaw +90)
-    command = torch.tensor([[0.5, 0.0], [0.5, 0.0], [0.0, 0.8]])
-    yaw = torch.tensor([0.0, 0.0, math.pi / 2])
-    out = behind_ball_command(ball, base, command, yaw, behind_m=0.28, gain_per_s=1.5, clear_m=0.45)
+def test_the_planner_puts_the_ball_before_a_front_foot_and_goes_round_a_ball_it_is_ahead_of() -> None:
+    ball = torch.tensor([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    # lined up (ball 0.28 m ahead, 0.13 m left: before the left front foot); centred; ahead of the ball
+    base = torch.tensor([[0.72, -0.13], [0.72, 0.0], [1.3, 0.1]])
+    command = torch.tensor([[0.5, 0.0], [0.5, 0.0], [0.5, 0.0]])
+    yaw = torch.zeros(3)
+    out = behind_ball_command(ball, base, command, yaw, behind_m=0.28, foot_offset_m=0.13, cone=1.0, align_m=0.15,
+                              gain_per_s=2.5, clear_m=0.45)  # fmt: skip
     torch.testing.assert_close(out[0], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # follow at |c|
-    # ahead of the ball, left of its line: to the point 0.45 m left of the spot behind it, at 1.5 /s, saturated
-    to = torch.tensor([1.0 - 0.28 - 1.3, 0.45 - 0.1])
-    torch.testing.assert_close(out[1, :2], to / to.norm(), atol=1e-6, rtol=0)
-    # heading +y along c: 1.72 m behind -> forward, |c| + 1.5 x 1.72 saturated at 1 m/s; no turn
-    torch.testing.assert_close(out[2], torch.tensor([1.0, 0.0, 0.0]), atol=1e-5, rtol=0)
+    # centred (the ball would pass between the front legs): 0.13 m off the foot's line, so the target
+    # is (1 - 0.28 - 0.13, -0.13); the follow term is 0.5 exp(-(0.13 / 0.15)^2) = 0.2360
+    expected = torch.tensor([0.5 * math.exp(-((0.13 / 0.15) ** 2)) + 2.5 * (0.59 - 0.72), 2.5 * -0.13])
+    torch.testing.assert_close(out[1, :2], expected, atol=1e-5, rtol=0)
+    assert out[1, 0] < 0 and out[1, 1] < 0  # backs off and steps right, clear of the ball
+    # past the ball, left of its line: round it on the left, to (1 - 0.45, 0.45), saturated at 1 m/s
+    to = torch.tensor([1.0 - 0.45 - 1.3, 0.45 - 0.1])
+    torch.testing.assert_close(out[2, :2], to / to.norm(), atol=1e-6, rtol=0)
     turned = behind_ball_command(ball[:1], base[:1], command[:1], torch.tensor([0.3]), yaw_gain=2.0)
     assert turned[0, 2] == pytest.approx(-0.6, abs=1e-6)  # the body turns back onto the command
 

@@ -17,10 +17,10 @@ training saturates v_ref at 1 m/s too (``TrainCfg.env.guidance``). Nothing here 
 baseline shows what the guidance alone achieves with a walking policy under it.
 
 ``pusher:<locomotion policy>`` commands the same walker with a hand planner instead
-(:func:`behind_ball_command`): get behind the ball along the command, going round it if need
-be, and follow it at the command's speed. It reads the simulator's ball and body positions
-(privileged, like v_ref above); it is the teacher of the distillation stage
-(``learning/distill.py``) and a second hierarchical baseline.
+(:func:`behind_ball_command`): get behind the ball along the command with the ball before one
+front foot, going round it if need be, and follow it at the command's speed. It reads the
+simulator's ball and body positions (privileged, like v_ref above); it is the teacher of the
+distillation stage (``learning/distill.py``) and a second hierarchical baseline.
 """
 
 from __future__ import annotations
@@ -49,28 +49,47 @@ def planner_command(v_ref_w: torch.Tensor, yaw: torch.Tensor, ball_b: torch.Tens
 
 def behind_ball_command(
     ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, command_w: torch.Tensor, yaw: torch.Tensor,
-    behind_m: float = 0.28, gain_per_s: float = 1.5, yaw_gain: float = 2.0, clear_m: float = 0.45,
+    behind_m: float = 0.28, foot_offset_m: float = 0.13, cone: float = 1.0, align_m: float = 0.15,
+    gain_per_s: float = 2.5, yaw_gain: float = 2.0, clear_m: float = 0.45,
 ) -> torch.Tensor:  # fmt: skip
     """(N, 3) locomotion command of the behind-the-ball planner (``pusher:`` policies).
 
-    In the frame of the ball command c (c_hat along it, n_hat to its left), the body goes to
-    p* = p_ball - d c_hat and follows the ball from there at |c| (``d = behind_m``):
+    In the frame of the ball command c (c_hat along it, n_hat to its left), with the ball at
+    a = (p_ball - p_base) . c_hat ahead of the body and l = (p_ball - p_base) . n_hat to its left:
 
-        v = |c| c_hat + k (p* - p_base)               when the body is behind the ball,
-        v = k (p_ball - d c_hat + s r n_hat - p_base)  otherwise (round it, on its side s, r = clear_m),
+    - the body is level with or past the ball (a <= 0): it goes round it on its own side s,
+      to p_ball - r c_hat - s r n_hat (``r = clear_m``), at gain k;
+    - otherwise it puts the ball before the front foot on the ball's side (l* = sign(l) w,
+      ``w = foot_offset_m``, the front feet's lateral offset): a size-3 ball lined up with the
+      body's centre passes between the front legs, under the trunk. The target backs off in
+      a cone while the ball is off that line, so that the legs clear the ball as the body moves
+      across:
 
-    "behind" meaning (p_base - p_ball) . c_hat < -0.2 m; v is saturated at 1 m/s (direction
-    kept) in the yaw frame and the yaw rate k_yaw (angle of c_hat in the yaw frame) turns the body
-    along the command (clipped to 1 rad/s). Positions and c in the world frame (N, 2 or 3).
+        p* = p_ball - (d + k_c |l - l*|) c_hat - l* n_hat                  (``d = behind_m``, ``k_c = cone``)
+        v  = |c| c_hat exp(-((l - l*) / sigma)^2) + k (p* - p_base)        (``sigma = align_m``, ``k = gain_per_s``)
+
+      following the ball at the command's speed only once it is lined up.
+
+    v is saturated at 1 m/s (direction kept) in the yaw frame and the yaw rate k_yaw (angle of
+    c_hat in the yaw frame) turns the body along the command (clipped to 1 rad/s). Positions and
+    c in the world frame (N, 2 or 3). Defaults: the Go1 and its size-3 ball (0.28 m = the front
+    feet's 0.19 m ahead of the trunk's centre plus the ball's radius); the gains were chosen on
+    training seeds (``docs/experiments/2026-12-21-pusher-front-foot.md``).
     """
     c = command_w[:, :2]
     c_hat = c / c.norm(dim=1, keepdim=True).clamp_min(1e-3)
     n_hat = torch.stack([-c_hat[:, 1], c_hat[:, 0]], dim=1)
-    rel = base_pos_w[:, :2] - ball_pos_w[:, :2]
-    side = torch.where((rel * n_hat).sum(dim=1, keepdim=True) >= 0, 1.0, -1.0)
-    behind = (rel * c_hat).sum(dim=1, keepdim=True) < -0.2
-    target = ball_pos_w[:, :2] - behind_m * c_hat + torch.where(behind, 0.0, side * clear_m) * n_hat
-    follow = torch.where(behind, c.norm(dim=1, keepdim=True) * c_hat, torch.zeros_like(c))
+    rel = ball_pos_w[:, :2] - base_pos_w[:, :2]
+    ahead = (rel * c_hat).sum(dim=1, keepdim=True)
+    lateral = (rel * n_hat).sum(dim=1, keepdim=True)
+    ball_side = torch.where(lateral >= 0, 1.0, -1.0)
+    off_line = lateral - ball_side * foot_offset_m
+    behind_target = ball_pos_w[:, :2] - (behind_m + cone * off_line.abs()) * c_hat - ball_side * foot_offset_m * n_hat
+    round_target = ball_pos_w[:, :2] - clear_m * c_hat - ball_side * clear_m * n_hat
+    behind = ahead > 0
+    target = torch.where(behind, behind_target, round_target)
+    lined_up = torch.exp(-((off_line / align_m) ** 2))
+    follow = torch.where(behind, lined_up * c.norm(dim=1, keepdim=True) * c_hat, torch.zeros_like(c))
     v_yaw = saturate(rotate_yaw_inverse(yaw, follow + gain_per_s * (target - base_pos_w[:, :2])), 1.0)
     c_hat_yaw = rotate_yaw_inverse(yaw, c_hat)
     turn = (yaw_gain * torch.atan2(c_hat_yaw[:, 1], c_hat_yaw[:, 0])).clamp(-1.0, 1.0)
