@@ -18,11 +18,12 @@ from tests.learning.helpers import tiny_cfg
 
 
 def test_the_planner_puts_the_ball_before_a_front_foot_and_goes_round_a_ball_it_is_ahead_of() -> None:
-    ball = torch.tensor([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
-    # lined up (ball 0.28 m ahead, 0.13 m left: before the left front foot); centred; ahead of the ball
-    base = torch.tensor([[0.72, -0.13], [0.72, 0.0], [1.3, 0.1]])
-    command = torch.tensor([[0.5, 0.0], [0.5, 0.0], [0.5, 0.0]])
-    yaw = torch.zeros(3)
+    ball = torch.tensor([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    # lined up (ball 0.28 m ahead, 0.13 m left: before the left front foot); centred; ahead of the ball;
+    # lined up before the right front foot; lined up, the ball only 0.05 m ahead of the trunk's centre
+    base = torch.tensor([[0.72, -0.13], [0.72, 0.0], [1.3, 0.1], [0.72, 0.13], [0.95, -0.13]])
+    command = torch.tensor([[0.5, 0.0]]).expand(5, 2)
+    yaw = torch.zeros(5)
     out = behind_ball_command(ball, base, command, yaw, behind_m=0.28, foot_offset_m=0.13, cone=1.0, align_m=0.15,
                               gain_per_s=2.5, clear_m=0.45)  # fmt: skip
     torch.testing.assert_close(out[0], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # follow at |c|
@@ -34,8 +35,14 @@ def test_the_planner_puts_the_ball_before_a_front_foot_and_goes_round_a_ball_it_
     # past the ball, left of its line: round it on the left, to (1 - 0.45, 0.45), saturated at 1 m/s
     to = torch.tensor([1.0 - 0.45 - 1.3, 0.45 - 0.1])
     torch.testing.assert_close(out[2, :2], to / to.norm(), atol=1e-6, rtol=0)
+    torch.testing.assert_close(out[3], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # the right foot too
+    # still behind (a > 0): back to 0.28 m at 2.5 /s against the follow term, 0.5 - 2.5 x 0.23
+    torch.testing.assert_close(out[4], torch.tensor([0.5 - 2.5 * 0.23, 0.0, 0.0]), atol=1e-5, rtol=0)
     turned = behind_ball_command(ball[:1], base[:1], command[:1], torch.tensor([0.3]), yaw_gain=2.0)
     assert turned[0, 2] == pytest.approx(-0.6, abs=1e-6)  # the body turns back onto the command
+    # the world-frame command (0.5, 0) in the yaw frame of a body turned by 0.3 rad
+    in_yaw_frame = torch.tensor([0.5 * math.cos(0.3), -0.5 * math.sin(0.3)])
+    torch.testing.assert_close(turned[0, :2], in_yaw_frame, atol=1e-6, rtol=0)
 
 
 def test_the_teacher_share_falls_from_one_to_zero() -> None:

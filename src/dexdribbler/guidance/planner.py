@@ -57,8 +57,8 @@ def behind_ball_command(
     In the frame of the ball command c (c_hat along it, n_hat to its left), with the ball at
     a = (p_ball - p_base) . c_hat ahead of the body and l = (p_ball - p_base) . n_hat to its left:
 
-    - the body is level with or past the ball (a <= 0): it goes round it on its own side s,
-      to p_ball - r c_hat - s r n_hat (``r = clear_m``), at gain k;
+    - the body is level with or past the ball (a <= 0): it goes round it on its own side,
+      to p_ball - r c_hat - sign(l) r n_hat (``r = clear_m``; sign(0) = +1), at gain k;
     - otherwise it puts the ball before the front foot on the ball's side (l* = sign(l) w,
       ``w = foot_offset_m``, the front feet's lateral offset): a size-3 ball lined up with the
       body's centre passes between the front legs, under the trunk. The target backs off in
