@@ -109,11 +109,14 @@ class GuidedPolicy:
     """
 
     def __init__(
-        self, source: str, env: DribbleEnv, yaw_gain: float = 2.0, planner: str = "guidance", state: dict | None = None
-    ) -> None:
+        self, source: str, env: DribbleEnv, yaw_gain: float = 2.0, planner: str = "guidance", state: dict | None = None,
+        planner_kwargs: dict[str, float] | None = None,
+    ) -> None:  # fmt: skip
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
         self.planner = planner
+        self.planner_kwargs = dict(planner_kwargs or {})
+        """Further keyword arguments of :func:`behind_ball_command` (its defaults where absent)."""
         from dexdribbler.learning.checkpoint import load_checkpoint, restore_actor
         from dexdribbler.tasks.locomotion import LocomotionEnv, locomotion_cfg
 
@@ -144,7 +147,9 @@ class GuidedPolicy:
         yaw = env.history[:, -1, self.yaw_slot] / env.obs_scale[self.yaw_slot]
         if self.planner == "behind-ball":
             s = env.world.snapshot(env.device)
-            command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain)
+            command = behind_ball_command(
+                s.ball_pos_w, s.base_pos_w, env.command_w, yaw, yaw_gain=self.yaw_gain, **self.planner_kwargs
+            )
         else:
             v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
             command = planner_command(v_ref_w, yaw, env.state.ball_observed_b, self.yaw_gain)
