@@ -3,10 +3,15 @@
 
     python scripts/pusher_probe.py --terrains mid --ball-mass-kg 4.5
     python scripts/pusher_probe.py --terrains mid --planner gain_per_s=1.5 align_m=0.1
+    python scripts/pusher_probe.py --terrains low --trace
 
 ``--ball-mass-kg M`` sets the evaluation's DR range of the ball's mass to [2/3 M, 4/3 M];
 ``--planner k=v`` passes keyword arguments to ``behind_ball_command`` (``GuidedPolicy``'s
-``planner_kwargs``; none: its defaults). Seeded like ``eval ate``.
+``planner_kwargs``; none: its defaults); ``--trace`` also prints where the runs lose the ball
+(``docs/experiments/2026-12-22-pusher-low-drag.md``): kicks (the ball's speed up by more than
+0.3 m/s in one 20 ms step) and the ball's speed after them, the step at which each run's ball
+first rolls faster than 1.2 m/s, and per 10 s segment the ball's speed and distance. Seeded like
+``eval ate``.
 """
 
 from __future__ import annotations
@@ -14,9 +19,36 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+import numpy as np
+
 import dexdribbler.eval.common as common
-from dexdribbler.eval.experiments import run_ate
+from dexdribbler.eval.experiments import ate_commands, run_ate
 from dexdribbler.guidance.planner import GuidedPolicy
+
+
+def trace(spec, terrain: str, runs: int, seed: int, make_policy) -> None:
+    """Print where the runs lose the ball (module docstring); the rollout is run_ate's."""
+    env = common.make_eval_env(spec, terrain, runs, seed, 40.0)
+    policy = common.load_eval_policy(spec, env, seed, make_policy)
+    schedule = ate_commands(runs, 40.0, 10.0, seed, speed=env.robot.speed_scale)
+    per_segment = round(10.0 / env.dt_s)
+    out = common.rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)],
+                         round(40.0 / env.dt_s), progress=False)  # fmt: skip
+    env.close()
+    speed = np.linalg.norm(out.ball_vel_w, axis=-1)  # (steps, runs)
+    dist = np.linalg.norm(out.ball_pos_w - out.base_pos_w, axis=-1)
+    kicks = np.diff(speed, axis=0) > 0.3
+    after = speed[1:][kicks]
+    after_kick = f"median {np.median(after):.2f}, p90 {np.percentile(after, 90):.2f} m/s" if after.size else "-"
+    print(f"{terrain}: kicks per run {kicks.sum(0).mean():.1f}, the ball's speed after a kick {after_kick}")
+    fast = speed > 1.2
+    first = sorted(int(np.argmax(fast[:, i])) * env.dt_s for i in range(runs) if fast[:, i].any())
+    print(f"  runs whose ball rolls faster than 1.2 m/s: {len(first)} of {runs}; first at (s): "
+          + " ".join(f"{t:.1f}" for t in first))  # fmt: skip
+    for k in range(len(schedule)):
+        sl = slice(k * per_segment, (k + 1) * per_segment)
+        print(f"  segment {k}: ball speed {speed[sl].mean():.2f} m/s, distance {dist[sl].mean():.2f} m, "
+              f"within 0.5 m {(dist[sl] < 0.5).mean():.2f}")  # fmt: skip
 
 
 def main() -> None:
@@ -27,6 +59,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ball-mass-kg", type=float, default=None)
     parser.add_argument("--planner", nargs="*", default=[], help="behind_ball_command keyword=value pairs")
+    parser.add_argument("--trace", action="store_true", help="also print where the runs lose the ball")
     args = parser.parse_args()
     kwargs = {k: float(v) for k, v in (p.split("=", 1) for p in args.planner)}
     if args.ball_mass_kg is not None:
@@ -51,6 +84,8 @@ def main() -> None:
         r = run_ate(spec, terrain, args.runs, args.seed, make_policy=make_policy)
         print(f"ball mass {args.ball_mass_kg or 'default'}, planner {kwargs or 'defaults'}, {terrain}: "
               f"ATE {r['mean_ate_mps']:.3f}, falls {r['fall_fraction']:.2f}")  # fmt: skip
+        if args.trace:
+            trace(spec, terrain, args.runs, args.seed, make_policy)
 
 
 if __name__ == "__main__":
