@@ -25,16 +25,16 @@ def test_the_planner_puts_the_ball_before_a_front_foot_and_goes_round_a_ball_it_
     command = torch.tensor([[0.5, 0.0]]).expand(5, 2)
     yaw = torch.zeros(5)
     out = behind_ball_command(ball, base, command, yaw, behind_m=0.28, foot_offset_m=0.13, cone=1.0, align_m=0.15,
-                              gain_per_s=2.5, clear_m=0.45)  # fmt: skip
+                              gain_per_s=2.5, clear_m=0.45, speed_mps=0.6)  # fmt: skip
     torch.testing.assert_close(out[0], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # follow at |c|
     # centred (the ball would pass between the front legs): 0.13 m off the foot's line, so the target
     # is (1 - 0.28 - 0.13, -0.13); the follow term is 0.5 exp(-(0.13 / 0.15)^2) = 0.2360
     expected = torch.tensor([0.5 * math.exp(-((0.13 / 0.15) ** 2)) + 2.5 * (0.59 - 0.72), 2.5 * -0.13])
     torch.testing.assert_close(out[1, :2], expected, atol=1e-5, rtol=0)
     assert out[1, 0] < 0 and out[1, 1] < 0  # backs off and steps right, clear of the ball
-    # past the ball, left of its line: round it on the left, to (1 - 0.45, 0.45), saturated at 1 m/s
+    # past the ball, left of its line: round it on the left, to (1 - 0.45, 0.45), saturated at 0.6 m/s
     to = torch.tensor([1.0 - 0.45 - 1.3, 0.45 - 0.1])
-    torch.testing.assert_close(out[2, :2], to / to.norm(), atol=1e-6, rtol=0)
+    torch.testing.assert_close(out[2, :2], 0.6 * to / to.norm(), atol=1e-6, rtol=0)
     torch.testing.assert_close(out[3], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # the right foot too
     # still behind (a > 0): back to 0.28 m at 2.5 /s against the follow term, 0.5 - 2.5 x 0.23
     torch.testing.assert_close(out[4], torch.tensor([0.5 - 2.5 * 0.23, 0.0, 0.0]), atol=1e-5, rtol=0)

@@ -49,10 +49,8 @@ def planner_command(v_ref_w: torch.Tensor, yaw: torch.Tensor, ball_b: torch.Tens
 
 def behind_ball_command(
     ball_pos_w: torch.Tensor, base_pos_w: torch.Tensor, command_w: torch.Tensor, yaw: torch.Tensor,
-    behind_m: float = 0.28, foot_offset_m: float = 0.13, cone: float = 1.0, align_m: float = 0.15,
-    gain_per_s: float = 2.5, yaw_gain: float = 2.0, clear_m: float = 0.45,
-    ball_vel_w: torch.Tensor | None = None, velocity_weight: float = 0.0, command_weight: float = 0.5,
-    push_gain: float = 1.0, lead_s: float = 0.0, speed_mps: float = 1.0, follow_mps: float = 10.0,
+    behind_m: float = 0.28, foot_offset_m: float = 0.13, cone: float = 2.0, align_m: float = 0.15,
+    gain_per_s: float = 2.5, yaw_gain: float = 2.0, clear_m: float = 0.6, speed_mps: float = 0.6,
 ) -> torch.Tensor:  # fmt: skip
     """(N, 3) locomotion command of the behind-the-ball planner (``pusher:`` policies).
 
@@ -72,34 +70,28 @@ def behind_ball_command(
 
       following the ball at the command's speed only once it is lined up.
 
-    v is saturated at 1 m/s (direction kept) in the yaw frame and the yaw rate k_yaw (angle of
-    c_hat in the yaw frame) turns the body along the command (clipped to 1 rad/s). Positions and
-    c in the world frame (N, 2 or 3). Defaults: the Go1 and its size-3 ball (0.28 m = the front
-    feet's 0.19 m ahead of the trunk's centre plus the ball's radius); the gains were chosen on
-    training seeds (``docs/experiments/2026-12-21-pusher-front-foot.md``).
-
-    Probes of ``docs/experiments/2026-12-22-pusher-low-drag.md`` (defaults: off): with the ball's
-    velocity v_b (``ball_vel_w``, weighted by ``velocity_weight``) the push direction is
-    c - v_b + w_c c (``w_c = command_weight``), the ball is led by ``lead_s`` v_b, and the body
-    follows at v_b + g sat(c - v_b, ``follow_mps``) (``g = push_gain``); ``speed_mps`` caps |v|.
+    v is saturated at ``speed_mps`` (direction kept) in the yaw frame and the yaw rate k_yaw
+    (angle of c_hat in the yaw frame) turns the body along the command (clipped to 1 rad/s).
+    Positions and c in the world frame (N, 2 or 3). Defaults: the Go1 and its size-3 ball
+    (0.28 m = the front feet's 0.19 m ahead of the trunk's centre plus the ball's radius); the
+    gains were chosen on training seeds (``docs/experiments/2026-12-21-pusher-front-foot.md``);
+    the slower walk (0.6 m/s: the swing feet kick the ball less far), the wider way round and
+    the wider cone on 2026-12-22 (``docs/experiments/2026-12-22-pusher-low-drag.md``).
     """
     c = command_w[:, :2]
-    v_ball = torch.zeros_like(c) if ball_vel_w is None else velocity_weight * ball_vel_w[:, :2]
-    push = c - v_ball + command_weight * c
-    c_hat = push / push.norm(dim=1, keepdim=True).clamp_min(1e-3)
+    c_hat = c / c.norm(dim=1, keepdim=True).clamp_min(1e-3)
     n_hat = torch.stack([-c_hat[:, 1], c_hat[:, 0]], dim=1)
-    ball_w = ball_pos_w[:, :2] + lead_s * v_ball
-    rel = ball_w - base_pos_w[:, :2]
+    rel = ball_pos_w[:, :2] - base_pos_w[:, :2]
     ahead = (rel * c_hat).sum(dim=1, keepdim=True)
     lateral = (rel * n_hat).sum(dim=1, keepdim=True)
     ball_side = torch.where(lateral >= 0, 1.0, -1.0)
     off_line = lateral - ball_side * foot_offset_m
-    behind_target = ball_w - (behind_m + cone * off_line.abs()) * c_hat - ball_side * foot_offset_m * n_hat
-    round_target = ball_w - clear_m * c_hat - ball_side * clear_m * n_hat
+    behind_target = ball_pos_w[:, :2] - (behind_m + cone * off_line.abs()) * c_hat - ball_side * foot_offset_m * n_hat
+    round_target = ball_pos_w[:, :2] - clear_m * c_hat - ball_side * clear_m * n_hat
     behind = ahead > 0
     target = torch.where(behind, behind_target, round_target)
     lined_up = torch.exp(-((off_line / align_m) ** 2))
-    follow = v_ball + torch.where(behind, lined_up * push_gain * saturate(c - v_ball, follow_mps), torch.zeros_like(c))
+    follow = torch.where(behind, lined_up * c.norm(dim=1, keepdim=True) * c_hat, torch.zeros_like(c))
     v_yaw = saturate(rotate_yaw_inverse(yaw, follow + gain_per_s * (target - base_pos_w[:, :2])), speed_mps)
     c_hat_yaw = rotate_yaw_inverse(yaw, c_hat)
     turn = (yaw_gain * torch.atan2(c_hat_yaw[:, 1], c_hat_yaw[:, 0])).clamp(-1.0, 1.0)
@@ -157,7 +149,7 @@ class GuidedPolicy:
         yaw = env.history[:, -1, self.yaw_slot] / env.obs_scale[self.yaw_slot]
         if self.planner == "behind-ball":
             s = env.world.snapshot(env.device)
-            kwargs = {"yaw_gain": self.yaw_gain, "ball_vel_w": s.ball_vel_w, **self.planner_kwargs}
+            kwargs = {"yaw_gain": self.yaw_gain, **self.planner_kwargs}
             command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, yaw, **kwargs)
         else:
             v_ref_w = env.guidance_state.get("v_ref_w", env.command_w)
