@@ -203,6 +203,8 @@ FAULTS = (
           "round_target = ball_pos_w[:, :2] - clear_m * c_hat - ball_side * clear_m * n_hat",
           "round_target = ball_pos_w[:, :2] - clear_m * c_hat + ball_side * clear_m * n_hat",
           ("tests/learning/test_distill.py",)),
+    Fault("pusher_speed_uncapped", G + "planner.py", "(target - base_pos_w[:, :2])), speed_mps)",
+          "(target - base_pos_w[:, :2])), 1.0)", ("tests/learning/test_distill.py",)),
     Fault("frozen_head_not_restored", L + "ppo.py", "for p, k in zip(head, kept, strict=True):",
           "for p, k in zip(head, kept[:0], strict=False):", ("tests/learning/test_ppo_wiring.py",)),
     # independent audit (2026-12-20): written from the source alone, before running any test

@@ -7,11 +7,11 @@
 
 ``--ball-mass-kg M`` sets the evaluation's DR range of the ball's mass to [2/3 M, 4/3 M];
 ``--planner k=v`` passes keyword arguments to ``behind_ball_command`` (``GuidedPolicy``'s
-``planner_kwargs``; none: its defaults); ``--trace`` also prints where the runs lose the ball
-(``docs/experiments/2026-12-22-pusher-low-drag.md``): kicks (the ball's speed up by more than
-0.3 m/s in one 20 ms step) and the ball's speed after them, the step at which each run's ball
-first rolls faster than 1.2 m/s, and per 10 s segment the ball's speed and distance. Seeded like
-``eval ate``.
+``planner_kwargs``; none: its defaults); ``--trace`` prints, beside the ATE of the same
+rollout, where the runs lose the ball (``docs/experiments/2026-12-22-pusher-low-drag.md``):
+kicks (a run of 20 ms steps in each of which the ball's speed rises by more than 0.3 m/s counts
+once) and the ball's speed after them, the time (s) at which each run's ball first rolls faster
+than 1.2 m/s, and per 10 s segment the ball's speed and distance. Seeded like ``eval ate``.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ import dataclasses
 import numpy as np
 
 import dexdribbler.eval.common as common
-from dexdribbler.eval.experiments import ate_commands, run_ate
+from dexdribbler.eval.experiments import absolute_tracking_error, ate_commands, run_ate
 from dexdribbler.guidance.planner import GuidedPolicy
 
 
 def trace(spec, terrain: str, runs: int, seed: int, make_policy) -> None:
-    """Print where the runs lose the ball (module docstring); the rollout is run_ate's."""
+    """Print the ATE and where the runs lose the ball (module docstring); the rollout is run_ate's."""
     env = common.make_eval_env(spec, terrain, runs, seed, 40.0)
     policy = common.load_eval_policy(spec, env, seed, make_policy)
     schedule = ate_commands(runs, 40.0, 10.0, seed, speed=env.robot.speed_scale)
@@ -37,8 +37,12 @@ def trace(spec, terrain: str, runs: int, seed: int, make_policy) -> None:
     env.close()
     speed = np.linalg.norm(out.ball_vel_w, axis=-1)  # (steps, runs)
     dist = np.linalg.norm(out.ball_pos_w - out.base_pos_w, axis=-1)
-    kicks = np.diff(speed, axis=0) > 0.3
-    after = speed[1:][kicks]
+    rising = np.diff(speed, axis=0) > 0.3
+    ends = rising & ~np.vstack([rising[1:], np.zeros_like(rising[:1])])  # the last step of each kick
+    kicks = np.vstack([rising[:1], rising[1:] & ~rising[:-1]])  # the first
+    after = speed[1:][ends]
+    ate = absolute_tracking_error(out.command_w, out.ball_vel_w).mean()
+    print(f"{terrain}: ATE {ate:.3f}, falls {out.fallen.any(axis=0).mean():.2f}")
     after_kick = f"median {np.median(after):.2f}, p90 {np.percentile(after, 90):.2f} m/s" if after.size else "-"
     print(f"{terrain}: kicks per run {kicks.sum(0).mean():.1f}, the ball's speed after a kick {after_kick}")
     fast = speed > 1.2
@@ -59,7 +63,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ball-mass-kg", type=float, default=None)
     parser.add_argument("--planner", nargs="*", default=[], help="behind_ball_command keyword=value pairs")
-    parser.add_argument("--trace", action="store_true", help="also print where the runs lose the ball")
+    parser.add_argument("--trace", action="store_true", help="the ATE and where the runs lose the ball")
     args = parser.parse_args()
     kwargs = {k: float(v) for k, v in (p.split("=", 1) for p in args.planner)}
     if args.ball_mass_kg is not None:
@@ -81,11 +85,12 @@ def main() -> None:
         return GuidedPolicy(args.walker, env, planner="behind-ball", state=spec.state, **extra)
 
     for terrain in args.terrains:
+        if args.trace:
+            trace(spec, terrain, args.runs, args.seed, make_policy)
+            continue
         r = run_ate(spec, terrain, args.runs, args.seed, make_policy=make_policy)
         print(f"ball mass {args.ball_mass_kg or 'default'}, planner {kwargs or 'defaults'}, {terrain}: "
               f"ATE {r['mean_ate_mps']:.3f}, falls {r['fall_fraction']:.2f}")  # fmt: skip
-        if args.trace:
-            trace(spec, terrain, args.runs, args.seed, make_policy)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,9 @@ def test_the_planner_puts_the_ball_before_a_front_foot_and_goes_round_a_ball_it_
     torch.testing.assert_close(out[3], torch.tensor([0.5, 0.0, 0.0]), atol=1e-6, rtol=0)  # the right foot too
     # still behind (a > 0): back to 0.28 m at 2.5 /s against the follow term, 0.5 - 2.5 x 0.23
     torch.testing.assert_close(out[4], torch.tensor([0.5 - 2.5 * 0.23, 0.0, 0.0]), atol=1e-5, rtol=0)
+    # the defaults: a target 2 m behind the body is walked to at 0.6 m/s, not 1 (a faster walk kicks the ball)
+    far = behind_ball_command(ball[:1], torch.tensor([[3.0, 0.0]]), command[:1], yaw[:1])
+    assert float(far[0, :2].norm()) == pytest.approx(0.6, abs=1e-6)
     turned = behind_ball_command(ball[:1], base[:1], command[:1], torch.tensor([0.3]), yaw_gain=2.0)
     assert turned[0, 2] == pytest.approx(-0.6, abs=1e-6)  # the body turns back onto the command
     # the world-frame command (0.5, 0) in the yaw frame of a body turned by 0.3 rad

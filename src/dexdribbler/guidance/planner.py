@@ -18,7 +18,8 @@ baseline shows what the guidance alone achieves with a walking policy under it.
 
 ``pusher:<locomotion policy>`` commands the same walker with a hand planner instead
 (:func:`behind_ball_command`): get behind the ball along the command with the ball before one
-front foot, going round it if need be, and follow it at the command's speed. It reads the
+front foot, going round it if need be, and follow it at the command's speed (at most 0.6 m/s:
+a faster walk kicks the ball further). It reads the
 simulator's ball and body positions (privileged, like v_ref above); it is the teacher of the
 distillation stage (``learning/distill.py``) and a second hierarchical baseline.
 """
@@ -68,7 +69,7 @@ def behind_ball_command(
         p* = p_ball - (d + k_c |l - l*|) c_hat - l* n_hat                  (``d = behind_m``, ``k_c = cone``)
         v  = |c| c_hat exp(-((l - l*) / sigma)^2) + k (p* - p_base)        (``sigma = align_m``, ``k = gain_per_s``)
 
-      following the ball at the command's speed only once it is lined up.
+      following the ball at the command's speed only once it is lined up (capped below).
 
     v is saturated at ``speed_mps`` (direction kept) in the yaw frame and the yaw rate k_yaw
     (angle of c_hat in the yaw frame) turns the body along the command (clipped to 1 rad/s).
