@@ -168,7 +168,7 @@ class EstimatorPPO(PPO):
         if self.actor.is_recurrent or self.critic.is_recurrent:
             raise ValueError("EstimatorPPO supports feed-forward models only")
         sums: dict[str, float] = defaultdict(float)
-        updates, mirror_error, anchor_kl_logged = 0, float("nan"), float("nan")
+        updates, mirror_error, anchor_kls = 0, float("nan"), []
         if self.previous_update_frozen and not self.actor_frozen and self.schedule == "adaptive" and self.desired_kl:
             self.learning_rate = self.MIN_LEARNING_RATE
             for group in self.optimizer.param_groups:
@@ -219,9 +219,7 @@ class EstimatorPPO(PPO):
                     anchor_kl = self.actor.get_kl_divergence(anchor_params, params).mean()  # type: ignore[arg-type]
                 if self.anchor_coef > 0:
                     loss = loss + self.anchor_coef * anchor_kl
-                    sums["anchor_kl"] += anchor_kl.item()
-                else:
-                    anchor_kl_logged = anchor_kl.item()
+                anchor_kls.append(anchor_kl.item())  # logged: the mean over the mini-batches it ran on
             if self.symmetry and self.symmetry.use_mirror_loss:
                 mirror_loss = self.symmetry.compute_loss(self.actor, batch, n)
                 loss = loss + self.symmetry.mirror_loss_coeff * mirror_loss
@@ -264,6 +262,6 @@ class EstimatorPPO(PPO):
         means = {k: v / max(updates, 1) for k, v in sums.items()}
         if self.symmetry and not self.symmetry.use_mirror_loss:
             means["symmetry"] = mirror_error
-        if self.anchor is not None and self.anchor_coef == 0 and not self.actor_frozen:
-            means["anchor_kl"] = anchor_kl_logged
+        if anchor_kls:
+            means["anchor_kl"] = sum(anchor_kls) / len(anchor_kls)
         return means
