@@ -21,20 +21,15 @@ import dataclasses
 
 import numpy as np
 
-import dexdribbler.eval.common as common
-from dexdribbler.eval.experiments import absolute_tracking_error, ate_commands, run_ate
+from dexdribbler.eval.common import resolve_policy_spec
+from dexdribbler.eval.experiments import absolute_tracking_error, ate_rollout, run_ate
 from dexdribbler.guidance.planner import GuidedPolicy
 
 
-def trace(spec, terrain: str, runs: int, seed: int, make_policy) -> None:
+def trace(spec, terrain: str, runs: int, seed: int, make_policy, edit_cfg) -> None:
     """Print the ATE and where the runs lose the ball (module docstring); the rollout is run_ate's."""
-    env = common.make_eval_env(spec, terrain, runs, seed, 40.0)
-    policy = common.load_eval_policy(spec, env, seed, make_policy)
-    schedule = ate_commands(runs, 40.0, 10.0, seed, speed=env.robot.speed_scale)
-    per_segment = round(10.0 / env.dt_s)
-    out = common.rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)],
-                         round(40.0 / env.dt_s), progress=False)  # fmt: skip
-    env.close()
+    out, dt_s = ate_rollout(spec, terrain, runs, seed, make_policy=make_policy, edit_cfg=edit_cfg, progress=False)
+    per_segment = round(10.0 / dt_s)
     speed = np.linalg.norm(out.ball_vel_w, axis=-1)  # (steps, runs)
     dist = np.linalg.norm(out.ball_pos_w - out.base_pos_w, axis=-1)
     rising = np.diff(speed, axis=0) > 0.3
@@ -46,10 +41,10 @@ def trace(spec, terrain: str, runs: int, seed: int, make_policy) -> None:
     after_kick = f"median {np.median(after):.2f}, p90 {np.percentile(after, 90):.2f} m/s" if after.size else "-"
     print(f"{terrain}: kicks per run {kicks.sum(0).mean():.1f}, the ball's speed after a kick {after_kick}")
     fast = speed > 1.2
-    first = sorted(int(np.argmax(fast[:, i])) * env.dt_s for i in range(runs) if fast[:, i].any())
+    first = sorted(int(np.argmax(fast[:, i])) * dt_s for i in range(runs) if fast[:, i].any())
     print(f"  runs whose ball rolls faster than 1.2 m/s: {len(first)} of {runs}; first at (s): "
           + " ".join(f"{t:.1f}" for t in first))  # fmt: skip
-    for k in range(len(schedule)):
+    for k in range(len(speed) // per_segment):
         sl = slice(k * per_segment, (k + 1) * per_segment)
         print(f"  segment {k}: ball speed {speed[sl].mean():.2f} m/s, distance {dist[sl].mean():.2f} m, "
               f"within 0.5 m {(dist[sl] < 0.5).mean():.2f}")  # fmt: skip
@@ -66,19 +61,17 @@ def main() -> None:
     parser.add_argument("--trace", action="store_true", help="the ATE and where the runs lose the ball")
     args = parser.parse_args()
     kwargs = {k: float(v) for k, v in (p.split("=", 1) for p in args.planner)}
+    edit_cfg = None
     if args.ball_mass_kg is not None:
         if args.ball_mass_kg <= 0:
             raise SystemExit(f"--ball-mass-kg must be > 0, got {args.ball_mass_kg}")
-        base_cfg, mass = common.eval_env_cfg, args.ball_mass_kg
+        mass = args.ball_mass_kg
 
-        def heavier(method: str, terrain: str, robot: str):  # the evaluation env with another ball mass range
-            cfg = base_cfg(method, terrain, robot)
+        def edit_cfg(cfg):  # the evaluation env with another ball mass range
             rnd = dataclasses.replace(cfg.world.randomization, ball_mass_kg=(mass * 2 / 3, mass * 4 / 3))
             return dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, randomization=rnd))
 
-        common.eval_env_cfg = heavier
-
-    spec = common.resolve_policy_spec(f"pusher:{args.walker}")
+    spec = resolve_policy_spec(f"pusher:{args.walker}")
 
     def make_policy(env):
         extra = {"planner_kwargs": kwargs} if kwargs else {}  # none: also runs with an older planner checked out
@@ -86,9 +79,9 @@ def main() -> None:
 
     for terrain in args.terrains:
         if args.trace:
-            trace(spec, terrain, args.runs, args.seed, make_policy)
+            trace(spec, terrain, args.runs, args.seed, make_policy, edit_cfg)
             continue
-        r = run_ate(spec, terrain, args.runs, args.seed, make_policy=make_policy)
+        r = run_ate(spec, terrain, args.runs, args.seed, make_policy=make_policy, edit_cfg=edit_cfg)
         print(f"ball mass {args.ball_mass_kg or 'default'}, planner {kwargs or 'defaults'}, {terrain}: "
               f"ATE {r['mean_ate_mps']:.3f}, falls {r['fall_fraction']:.2f}")  # fmt: skip
 

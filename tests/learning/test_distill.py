@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from dexdribbler.guidance.planner import behind_ball_command, guided_policy
+from dexdribbler.guidance.behind_ball import behind_ball_command
+from dexdribbler.guidance.planner import guided_policy
 from dexdribbler.learning.checkpoint import load_checkpoint
 from dexdribbler.learning.distill import DistillCfg, beta, imitation_update, run_distill
 from dexdribbler.learning.runner import Trainer

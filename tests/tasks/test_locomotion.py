@@ -15,10 +15,9 @@ from dexdribbler.tasks.locomotion import (
     VelocityCommandCfg,
     locomotion_cfg,
     sample_velocity_commands,
-    tracking_ang_vel,
-    tracking_lin_vel_yaw,
     yaw_frame_velocity,
 )
+from dexdribbler.tasks.rewards import tracking_ang_vel, tracking_lin_vel_yaw
 from tests.sim.helpers import state
 
 

@@ -346,3 +346,27 @@ def test_the_foot_impact_penalty_sees_the_feet_at_the_ball_of_its_own_env() -> N
     assert expected[0] > 0.01 and expected[1] == 0.0  # env 0's foot moves at its ball; env 1's ball is away
     torch.testing.assert_close(gained.double(), expected.double(), rtol=1e-4, atol=1e-6)
     env.close()
+
+
+@pytest.mark.parametrize("term", ["tracking_pusher_lin_vel", "tracking_pusher_yaw_rate"])
+def test_the_pusher_terms_track_the_planners_command_in_the_yaw_frame(term: str) -> None:
+    from dexdribbler.guidance.behind_ball import behind_ball_command
+
+    env = _env(rewards=RewardCfg(scales=RewardScales(**{term: 1.0})))
+    env.step(torch.zeros(2, 12))
+    _hand_set_state(env)
+    row = env.reward_table.row(term)
+    before = env.state.episode_sums[row].clone()
+    env.step(torch.zeros(2, 12))
+    s = env.world.snapshot()
+    command = behind_ball_command(s.ball_pos_w, s.base_pos_w, env.command_w, s.yaw)[0].double().numpy()
+    if term == "tracking_pusher_lin_vel":  # the body velocity rotated into the yaw frame by hand
+        v_yaw = _rot_inv(float(s.yaw[0])) @ s.base_lin_vel_w[0].double().numpy()
+        error = float(np.square(command[:2] - v_yaw[:2]).sum())
+    else:
+        error = (command[2] - float(s.base_ang_vel_b[0, 2])) ** 2
+    expected = math.exp(-error / RewardCfg().body_vel_sigma)
+    gained = env.state.episode_sums[row] - before
+    assert 0.02 < expected < 0.98  # a state on which a frame or sigma mistake shows
+    assert float(gained[0]) == pytest.approx(expected, rel=1e-4)
+    env.close()

@@ -29,6 +29,7 @@ from dexdribbler.sim.backend import BACKENDS
 from dexdribbler.sim.robots import get_robot
 from dexdribbler.sim.terrains import TerrainCfg, available_terrains
 from dexdribbler.tasks.commands import CommandCfg
+from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
 from dexdribbler.tasks.terminations import TerminationCfg
 from dexdribbler.utils.threads import torch_threads
@@ -172,8 +173,10 @@ def check_terrains(terrains: list[str]) -> None:
         raise ValueError(f"unknown terrain(s) {unknown}; available: {available_terrains()}")
 
 
-def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, duration_s: float) -> DribbleEnv:
-    """The evaluation env of ``spec``'s method on ``terrain`` (see module docstring)."""
+def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, duration_s: float,
+                  edit_cfg: Callable[[DribbleEnvCfg], DribbleEnvCfg] | None = None) -> DribbleEnv:  # fmt: skip
+    """The evaluation env of ``spec``'s method on ``terrain`` (see module docstring);
+    ``edit_cfg`` changes its config last (a probe's other world: a heavier ball, another DR range)."""
     base = eval_env_cfg(spec.method, terrain, spec.robot)
     world = dataclasses.replace(
         base.world,
@@ -188,6 +191,8 @@ def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, dura
         episode_length_s=duration_s + 1.0,
         commands=CommandCfg(resample_interval_s=duration_s + 1.0),
     )
+    if edit_cfg is not None:
+        cfg = edit_cfg(cfg)
     return DribbleEnv(cfg, num_envs, seed=seed, threads=None, backend=spec.backend)
 
 

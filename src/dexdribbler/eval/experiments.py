@@ -25,10 +25,20 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from dexdribbler.eval.common import PolicyFactory, PolicySpec, load_eval_policy, make_eval_env, rollout, set_ball_ahead
+from dexdribbler.eval.common import (
+    PolicyFactory,
+    PolicySpec,
+    Rollout,
+    load_eval_policy,
+    make_eval_env,
+    rollout,
+    set_ball_ahead,
+)
+from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
 
 Observe = Callable[[DribbleEnv, TensorDict], TensorDict]
+EditCfg = Callable[[DribbleEnvCfg], DribbleEnvCfg]
 
 
 def ate_commands(num_runs: int, duration_s: float, interval_s: float, seed: int, speed: float = 1.0) -> torch.Tensor:
@@ -44,23 +54,36 @@ def absolute_tracking_error(command_w: np.ndarray, ball_vel_w: np.ndarray) -> np
     return np.linalg.norm(command_w - ball_vel_w, axis=-1).mean(axis=0)
 
 
-def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
-            interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
-            make_policy: PolicyFactory | None = None) -> dict[str, object]:  # fmt: skip
-    """ATE of ``num_runs`` runs on ``terrain`` (batched: all runs at once).
+def ate_rollout(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
+                interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
+                make_policy: PolicyFactory | None = None, edit_cfg: EditCfg | None = None,
+                progress: bool = True) -> tuple[Rollout, float]:  # fmt: skip
+    """The ATE protocol's rollout of ``num_runs`` runs on ``terrain`` (batched: all runs at once)
+    and the control period (s): the records :func:`run_ate` scores, for a probe that looks further.
 
     ``observe(env)`` builds an observation hook for the rollout (perception in the loop);
     ``make_policy(env)`` a policy object to evaluate instead of ``spec.source`` (``spec``
-    still names it and picks the env's method)."""
-    env = make_eval_env(spec, terrain, num_runs, seed, duration_s)
+    still names it and picks the env's method); ``edit_cfg`` changes the env's config
+    (``make_eval_env``)."""
+    env = make_eval_env(spec, terrain, num_runs, seed, duration_s, edit_cfg)
     policy = load_eval_policy(spec, env, seed, make_policy)
     schedule = ate_commands(num_runs, duration_s, interval_s, seed, speed=env.robot.speed_scale)
     per_segment = round(interval_s / env.dt_s)
     steps = round(duration_s / env.dt_s)
     hook = observe(env) if observe is not None else None
     out = rollout(env, policy, lambda t: schedule[min(t // per_segment, len(schedule) - 1)], steps, f"ate {terrain}",
-                  observe=hook)  # fmt: skip
+                  progress=progress, observe=hook)  # fmt: skip
+    dt_s = env.dt_s
     env.close()
+    return out, dt_s
+
+
+def run_ate(spec: PolicySpec, terrain: str, num_runs: int, seed: int, duration_s: float = 40.0,
+            interval_s: float = 10.0, observe: Callable[[DribbleEnv], Observe] | None = None,
+            make_policy: PolicyFactory | None = None,
+            edit_cfg: EditCfg | None = None) -> dict[str, object]:  # fmt: skip
+    """ATE of ``num_runs`` runs on ``terrain``; the arguments as in :func:`ate_rollout`."""
+    out, _ = ate_rollout(spec, terrain, num_runs, seed, duration_s, interval_s, observe, make_policy, edit_cfg)
     ate = absolute_tracking_error(out.command_w, out.ball_vel_w)
     return {
         "terrain": terrain,

@@ -20,6 +20,7 @@ from typing import Literal
 
 import torch
 
+from dexdribbler.guidance.behind_ball import behind_ball_command
 from dexdribbler.guidance.feedback import integrate_relative_velocity, reference_velocity
 from dexdribbler.guidance.raibert import raibert_foot_targets_yaw
 from dexdribbler.guidance.shaping import shape, shaping_factor
@@ -34,6 +35,11 @@ from dexdribbler.utils.vectors import planar_norm
 
 def _rc(c: StepContext):
     return c.env.cfg.rewards
+
+
+def _pusher_command(c: StepContext) -> torch.Tensor:
+    """(N, 3) the behind-the-ball planner's body command of this step (vx, vy yaw frame; yaw rate)."""
+    return behind_ball_command(c.s.ball_pos_w, c.s.base_pos_w, c.env.command_w, c.s.yaw)
 
 
 REWARD_TERMS = (
@@ -123,6 +129,25 @@ REWARD_TERMS = (
         0.0,
         R.dribbling_ball_vel_linear,
         lambda c: R.dribbling_ball_vel_linear(c.env.command_w, c.s.ball_vel_w, _rc(c).linear_min_speed_mps),
+    ),
+    # the body follows the behind-the-ball planner (``pusher:`` policies, guidance/behind_ball.py):
+    reward_term(
+        0.0,
+        R.tracking_lin_vel_yaw,
+        name="tracking_pusher_lin_vel",
+        bind=lambda c: R.tracking_lin_vel_yaw(
+            _pusher_command(c),
+            rotate_yaw_inverse(c.s.yaw, c.s.base_lin_vel_w[:, :2]),
+            _rc(c).body_vel_sigma * c.speed_width,
+        ),
+    ),
+    reward_term(
+        0.0,
+        R.tracking_ang_vel,
+        name="tracking_pusher_yaw_rate",
+        bind=lambda c: R.tracking_ang_vel(
+            _pusher_command(c)[:, 2], c.s.base_ang_vel_b[:, 2], _rc(c).body_vel_sigma * c.speed_width
+        ),
     ),
 )
 """The dribbling reward terms with their default scales (``docs/references.md`` §5), in row order."""

@@ -80,16 +80,6 @@ class VelocityCommandCfg:
             raise ValueError(f"{flag}resample-interval-s must be > 0, got {self.resample_interval_s}")
 
 
-def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
-    """exp(-|c_xy - v_xy|^2 / sigma), both in the yaw frame."""
-    return torch.exp(-(command_yaw[:, :2] - lin_vel_yaw[:, :2]).square().sum(dim=-1) / sigma)
-
-
-def tracking_ang_vel(yaw_rate_command: torch.Tensor, yaw_rate: torch.Tensor, sigma: float) -> torch.Tensor:
-    """exp(-(c_w - w_z)^2 / sigma)."""
-    return torch.exp(-(yaw_rate_command - yaw_rate).square() / sigma)
-
-
 def ang_vel_xy(base_ang_vel_b: torch.Tensor) -> torch.Tensor:
     """|w_xy|^2 (body frame)."""
     return base_ang_vel_b[:, :2].square().sum(dim=-1)
@@ -109,9 +99,9 @@ def _rc(c: StepContext) -> LocomotionRewardCfg:
 REWARD_TERMS = (
     reward_term(
         1.5,
-        tracking_lin_vel_yaw,
+        R.tracking_lin_vel_yaw,
         name="tracking_lin_vel",
-        bind=lambda c: tracking_lin_vel_yaw(
+        bind=lambda c: R.tracking_lin_vel_yaw(
             c.env.velocity_command,
             yaw_frame_velocity(c.s.base_lin_vel_w, c.s.yaw),
             _rc(c).tracking_sigma * c.speed_width,
@@ -119,8 +109,8 @@ REWARD_TERMS = (
     ),
     reward_term(
         0.75,
-        tracking_ang_vel,
-        lambda c: tracking_ang_vel(
+        R.tracking_ang_vel,
+        lambda c: R.tracking_ang_vel(
             c.env.velocity_command[:, 2], c.s.base_ang_vel_b[:, 2], _rc(c).tracking_sigma * c.speed_width
         ),
     ),

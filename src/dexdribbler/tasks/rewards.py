@@ -91,6 +91,16 @@ def tracking_lin_vel(command_w: torch.Tensor, base_lin_vel_w: torch.Tensor, sigm
     return torch.exp(-(command_w - base_lin_vel_w[:, :2]).square().sum(dim=-1) / sigma)
 
 
+def tracking_lin_vel_yaw(command_yaw: torch.Tensor, lin_vel_yaw: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-|c_xy - v_xy|^2 / sigma), both in the yaw frame."""
+    return torch.exp(-(command_yaw[:, :2] - lin_vel_yaw[:, :2]).square().sum(dim=-1) / sigma)
+
+
+def tracking_ang_vel(yaw_rate_command: torch.Tensor, yaw_rate: torch.Tensor, sigma: float) -> torch.Tensor:
+    """exp(-(c_w - w_z)^2 / sigma)."""
+    return torch.exp(-(yaw_rate_command - yaw_rate).square() / sigma)
+
+
 def dribbling_ball_vel_linear(command_w: torch.Tensor, ball_vel_w: torch.Tensor, min_speed_mps: float) -> torch.Tensor:
     """1 - |c - v_ball| / max(|c|, v0), world frame: 1 when the ball moves as commanded, 0 for a
     ball at rest under a command of at least v0, negative for a ball moving the wrong way.
