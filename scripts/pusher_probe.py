@@ -18,15 +18,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from functools import partial
 
 import numpy as np
 
-from dexdribbler.eval.common import resolve_policy_spec
+from dexdribbler.eval.common import EditCfg, PolicyFactory, PolicySpec, resolve_policy_spec
 from dexdribbler.eval.experiments import absolute_tracking_error, ate_rollout, run_ate
 from dexdribbler.guidance.planner import GuidedPolicy
+from dexdribbler.tasks.config import DribbleEnvCfg
 
 
-def trace(spec, terrain: str, runs: int, seed: int, make_policy, edit_cfg) -> None:
+def trace(spec: PolicySpec, terrain: str, runs: int, seed: int, make_policy: PolicyFactory,
+          edit_cfg: EditCfg | None) -> None:  # fmt: skip
     """Print the ATE and where the runs lose the ball (module docstring); the rollout is run_ate's."""
     out, dt_s = ate_rollout(spec, terrain, runs, seed, make_policy=make_policy, edit_cfg=edit_cfg, progress=False)
     per_segment = round(10.0 / dt_s)
@@ -50,6 +53,12 @@ def trace(spec, terrain: str, runs: int, seed: int, make_policy, edit_cfg) -> No
               f"within 0.5 m {(dist[sl] < 0.5).mean():.2f}")  # fmt: skip
 
 
+def with_ball_mass(cfg: DribbleEnvCfg, mass_kg: float) -> DribbleEnvCfg:
+    """The evaluation env with the ball's mass range [2/3 M, 4/3 M] (kg)."""
+    rnd = dataclasses.replace(cfg.world.randomization, ball_mass_kg=(mass_kg * 2 / 3, mass_kg * 4 / 3))
+    return dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, randomization=rnd))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--walker", default="pretrained:go1_locomotion")
@@ -61,15 +70,11 @@ def main() -> None:
     parser.add_argument("--trace", action="store_true", help="the ATE and where the runs lose the ball")
     args = parser.parse_args()
     kwargs = {k: float(v) for k, v in (p.split("=", 1) for p in args.planner)}
-    edit_cfg = None
+    edit_cfg: EditCfg | None = None
     if args.ball_mass_kg is not None:
         if args.ball_mass_kg <= 0:
             raise SystemExit(f"--ball-mass-kg must be > 0, got {args.ball_mass_kg}")
-        mass = args.ball_mass_kg
-
-        def edit_cfg(cfg):  # the evaluation env with another ball mass range
-            rnd = dataclasses.replace(cfg.world.randomization, ball_mass_kg=(mass * 2 / 3, mass * 4 / 3))
-            return dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, randomization=rnd))
+        edit_cfg = partial(with_ball_mass, mass_kg=args.ball_mass_kg)
 
     spec = resolve_policy_spec(f"pusher:{args.walker}")
 

@@ -90,7 +90,7 @@ def test_a_locomotion_policy_evaluated_as_a_dribbler_is_pointed_to_guided(walker
 
 
 def test_pusher_is_the_same_walker_under_the_behind_the_ball_planner(walker: Path, tmp_path: Path) -> None:
-    from dexdribbler.guidance.planner import behind_ball_command
+    from dexdribbler.guidance.behind_ball import behind_ball_command
 
     spec = resolve_policy_spec(f"pusher:{walker}")
     assert spec.name == "pusher:last"

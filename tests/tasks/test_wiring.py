@@ -352,7 +352,8 @@ def test_the_foot_impact_penalty_sees_the_feet_at_the_ball_of_its_own_env() -> N
 def test_the_pusher_terms_track_the_planners_command_in_the_yaw_frame(term: str) -> None:
     from dexdribbler.guidance.behind_ball import behind_ball_command
 
-    env = _env(rewards=RewardCfg(scales=RewardScales(**{term: 1.0})))
+    sigma = 0.4  # none of the other widths (all 0.25 by default): a term bound to another shows
+    env = _env(rewards=RewardCfg(scales=RewardScales(**{term: 1.0}), body_vel_sigma=sigma))
     env.step(torch.zeros(2, 12))
     _hand_set_state(env)
     row = env.reward_table.row(term)
@@ -365,7 +366,7 @@ def test_the_pusher_terms_track_the_planners_command_in_the_yaw_frame(term: str)
         error = float(np.square(command[:2] - v_yaw[:2]).sum())
     else:
         error = (command[2] - float(s.base_ang_vel_b[0, 2])) ** 2
-    expected = math.exp(-error / RewardCfg().body_vel_sigma)
+    expected = math.exp(-error / sigma)
     gained = env.state.episode_sums[row] - before
     assert 0.02 < expected < 0.98  # a state on which a frame or sigma mistake shows
     assert float(gained[0]) == pytest.approx(expected, rel=1e-4)

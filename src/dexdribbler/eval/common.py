@@ -173,8 +173,12 @@ def check_terrains(terrains: list[str]) -> None:
         raise ValueError(f"unknown terrain(s) {unknown}; available: {available_terrains()}")
 
 
+EditCfg = Callable[[DribbleEnvCfg], DribbleEnvCfg]
+"""Changes an evaluation env's config last (``make_eval_env``): a probe's other world."""
+
+
 def make_eval_env(spec: PolicySpec, terrain: str, num_envs: int, seed: int, duration_s: float,
-                  edit_cfg: Callable[[DribbleEnvCfg], DribbleEnvCfg] | None = None) -> DribbleEnv:  # fmt: skip
+                  edit_cfg: EditCfg | None = None) -> DribbleEnv:  # fmt: skip
     """The evaluation env of ``spec``'s method on ``terrain`` (see module docstring);
     ``edit_cfg`` changes its config last (a probe's other world: a heavier ball, another DR range)."""
     base = eval_env_cfg(spec.method, terrain, spec.robot)

@@ -26,6 +26,7 @@ import torch
 from tensordict import TensorDict
 
 from dexdribbler.eval.common import (
+    EditCfg,
     PolicyFactory,
     PolicySpec,
     Rollout,
@@ -34,11 +35,9 @@ from dexdribbler.eval.common import (
     rollout,
     set_ball_ahead,
 )
-from dexdribbler.tasks.config import DribbleEnvCfg
 from dexdribbler.tasks.env import DribbleEnv
 
 Observe = Callable[[DribbleEnv, TensorDict], TensorDict]
-EditCfg = Callable[[DribbleEnvCfg], DribbleEnvCfg]
 
 
 def ate_commands(num_runs: int, duration_s: float, interval_s: float, seed: int, speed: float = 1.0) -> torch.Tensor:

@@ -135,6 +135,8 @@ REWARD_TERMS = (
         0.0,
         R.tracking_lin_vel_yaw,
         name="tracking_pusher_lin_vel",
+        doc="exp(-|u_xy - v_xy|^2 / body_vel_sigma), yaw frame: the body follows the behind-the-ball planner's "
+        "velocity command u (guidance/behind_ball.py; Go1 defaults).",
         bind=lambda c: R.tracking_lin_vel_yaw(
             _pusher_command(c),
             rotate_yaw_inverse(c.s.yaw, c.s.base_lin_vel_w[:, :2]),
@@ -145,6 +147,8 @@ REWARD_TERMS = (
         0.0,
         R.tracking_ang_vel,
         name="tracking_pusher_yaw_rate",
+        doc="exp(-(u_w - w_z)^2 / body_vel_sigma): the body turns at the behind-the-ball planner's yaw-rate command "
+        "u_w (rad/s).",
         bind=lambda c: R.tracking_ang_vel(
             _pusher_command(c)[:, 2], c.s.base_ang_vel_b[:, 2], _rc(c).body_vel_sigma * c.speed_width
         ),
@@ -167,7 +171,8 @@ class RewardCfg:
         contact_force_sigma: sigma of tracking_contacts_shaped_force (N^2).
         contact_vel_sigma: sigma of tracking_contacts_shaped_vel ((m/s)^2).
         ball_vel_sigma: sigma of dribbling_ball_vel ((m/s)^2; exp(-|c - v|^2 / (2 sigma))).
-        body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)).
+        body_vel_sigma: sigma of tracking_lin_vel ((m/s)^2; exp(-|c - v_base|^2 / sigma)) and of the
+            two tracking_pusher terms (the same number in (m/s)^2 and, for the yaw rate, (rad/s)^2).
         linear_min_speed_mps: v0 of dribbling_ball_vel_linear (1 - |c - v_ball| / max(|c|, v0)).
         front_spot_b_m: (x, y) of dribbling_ball_in_front's spot, body frame (m; the Go1's: the
             ball, radius 0.09 m, touching the front feet, 0.19 m ahead of the base, from in front).

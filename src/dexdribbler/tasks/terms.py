@@ -125,10 +125,11 @@ class ObsTerm:
 
 
 def reward_term(scale: float, fn: Callable[..., torch.Tensor], bind: Callable[[StepContext], torch.Tensor],
-                name: str | None = None) -> RewardTerm:  # fmt: skip
+                name: str | None = None, doc: str | None = None) -> RewardTerm:  # fmt: skip
     """A term that evaluates the pure function ``fn`` through ``bind``, named after ``fn`` unless
-    ``name`` is given and documented by the first line of its docstring."""
-    return RewardTerm(name or fn.__name__, scale, bind, (fn.__doc__ or "").strip().split("\n")[0])
+    ``name`` is given and documented by ``doc`` or else the first line of ``fn``'s docstring (a
+    function that serves several terms reads differently in each: give each its ``doc``)."""
+    return RewardTerm(name or fn.__name__, scale, bind, doc or (fn.__doc__ or "").strip().split("\n")[0])
 
 
 def scales_config(class_name: str, terms: tuple[RewardTerm, ...], module: str, doc: str) -> type:
